@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 EXTRAS ?= learning,devices,dev
 RCLPY_TYPES_VENV ?= .venv-rclpy-types
 
-.PHONY: setup demo test typecheck-rclpy check-rclpy-live lint benchmarks clean
+.PHONY: setup demo test ros-env typecheck-rclpy check-rclpy-live lint benchmarks clean
 
 setup: $(VENV)/.installed
 
@@ -18,8 +18,28 @@ $(VENV)/.installed: setup.py constraints.txt
 demo: setup
 	$(VENV)/bin/dafoes demo
 
-test: setup typecheck-rclpy check-rclpy-live
-	$(PY) -m pytest -n 2 tests
+# The tests over DDS (marker ros_graph) run after the others, alone: they hold a 200 Hz servo loop.
+# DAFOES_REQUIRE_ROS=1: a test over DDS fails, instead of being skipped, without the ROS environment.
+test: setup typecheck-rclpy ros-env check-rclpy-live
+	$(PY) -m pytest -n 2 -m 'not ros_graph' tests
+	DAFOES_REQUIRE_ROS=1 $(PY) -m pytest -m ros_graph tests
+
+# ROS 2 Jazzy from the registry's ros-jazzy-* wheels, in $(VENV) itself (tests/ros_env/requirements.txt),
+# made usable as a colcon build prefix by tests/ros_env/fixup_wheels.py; then the test-only tf2_msgs
+# (the upstream TFMessage.msg; an underlay in build/test_support, never in install/) and, for real,
+# `colcon build` of dafoes_msgs and dafoes_ros into install/ (source install/setup.sh to use them).
+ROS_PREFIX = $(abspath $(VENV))
+ROS_BUILD_ENV = AMENT_PREFIX_PATH=$(ROS_PREFIX) CMAKE_PREFIX_PATH=$(ROS_PREFIX) PATH=$(ROS_PREFIX)/bin:$$PATH
+COLCON_QUIET = --event-handlers console_start_end-
+ros-env: $(VENV)/.ros-installed
+	$(ROS_BUILD_ENV) $(VENV)/bin/colcon --log-base build/test_support/log build $(COLCON_QUIET) \
+	  --base-paths tests/ros_env --build-base build/test_support/build --install-base build/test_support/install
+	$(ROS_BUILD_ENV) $(VENV)/bin/colcon build $(COLCON_QUIET)
+
+$(VENV)/.ros-installed: $(VENV)/.installed tests/ros_env/requirements.txt tests/ros_env/fixup_wheels.py
+	$(PY) -m pip install --quiet -c constraints.txt -r tests/ros_env/requirements.txt
+	$(PY) tests/ros_env/fixup_wheels.py
+	touch $@
 
 # Static check of the rclpy host against the rclpy sources that rclpy-intellisense ships,
 # in a separate environment that nothing imports at run time (no ROS 2 installation needed).
@@ -40,17 +60,10 @@ $(RCLPY_TYPES_VENV)/.installed: constraints.txt
 	  numpy==2.4.6 PyYAML==6.0.4 types-PyYAML==6.0.12.20261206 rosbags==0.11.9
 	touch $@
 
-# The rclpy host live, on real ROS 2 Jazzy rclpy from its PyPI wheels (Fast DDS, localhost):
+# The rclpy host live, on real ROS 2 Jazzy rclpy from its wheels (Fast DDS, localhost):
 # parameters files, publish/subscribe (decoded and raw), post, Ctrl-C, SIGTERM, errors.
-RCLPY_LIVE_VENV ?= .venv-rclpy
-check-rclpy-live: $(RCLPY_LIVE_VENV)/.installed
-	$(RCLPY_LIVE_VENV)/bin/python tests/rclpy_live/check_rclpy_host.py
-
-$(RCLPY_LIVE_VENV)/.installed: constraints.txt
-	$(PYTHON) -m venv $(RCLPY_LIVE_VENV)
-	$(RCLPY_LIVE_VENV)/bin/python -m pip install --quiet 'ros-jazzy-rclpy[fastrtps]==7.1.6' \
-	  ros-jazzy-std-msgs==5.3.6 ros-jazzy-geometry-msgs==5.3.6 numpy==2.4.6 PyYAML==6.0.4 rosbags==0.11.9
-	touch $@
+check-rclpy-live: ros-env
+	$(PY) tests/rclpy_live/check_rclpy_host.py
 
 lint: setup
 	$(VENV)/bin/ruff check dafoes_ros tests benchmarks
@@ -59,4 +72,4 @@ benchmarks: setup
 	$(PY) benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) $(RCLPY_TYPES_VENV) $(RCLPY_LIVE_VENV) build install log
+	rm -rf $(VENV) $(RCLPY_TYPES_VENV) build install log

@@ -8,6 +8,7 @@ PACKAGE = 'dafoes_ros'
 
 #: ``ros2 run dafoes_ros <name>`` executables: name -> module holding ``main``.
 NODE_EXECUTABLES = {
+    'compose': 'dafoes_ros.nodes.compose',
     'elfin_driver': 'dafoes_ros.nodes.elfin_driver',
     'elfin_sim': 'dafoes_ros.nodes.elfin_sim',
     'camera': 'dafoes_ros.nodes.camera',

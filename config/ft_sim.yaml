@@ -1,12 +1,16 @@
 # Parameters of `ft_sim`, the simulated SRI F/T box (dafoes_ros/devices/sri_ft/sim.py) loaded by
 # the tool's weight at the robot's pose. It serves the box protocol where `ft_sensor` connects in sim.
-# `gravity`, `load` and `tool` must match config/ft_compensation.yaml: launch/teleop.launch.py
-# (sim:=true) passes that file's values, so the compensated force at rest is the noise alone.
+# The box weighs the tool with `gravity`, `load` and `tool`, which must match those of `ft_compensation`
+# for the compensated force at rest to be the noise alone: `compensation_file` names ft_compensation's
+# parameter file to take them from instead, but for those of the three set here to other than their
+# defaults (config/sim.yaml, used by launch/teleop.launch.py sim:=true, sets it to
+# config/ft_compensation.yaml; a relative path is looked up in the package share directory).
 ft_sim:
   ros__parameters:
     host: 127.0.0.1
     port: 4008
     joint_states_topic: /robot/joint_states
+    compensation_file: ''                # '': the three below; a path: that file's, where these are defaults
     gravity: [0.0, 0.0, -9.81]           # robot base frame (m/s^2)
     load:                                # the tool beyond the sensor, sensor frame (kg, m, N, N m)
       mass: 0.0

@@ -15,5 +15,6 @@ touch_x_bridge:
     feedback_topic: /haptic/force_feedback
     diagnostics_topic: /diagnostics
     frame_id: touch_x_base
-    poll_rate_hz: 1000.0
+    poll_rate_hz: 200.0           # publish the newest STATE this often (teleop's servo rate)
+    publish_all: false            # true: every 1 kHz STATE (more DDS traffic than any consumer uses)
     diagnostics_period_s: 1.0

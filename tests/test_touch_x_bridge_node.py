@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from dafoes_ros.devices.common import Level
@@ -16,17 +17,24 @@ from dafoes_ros.devices.touch_x.sim import SimulatedTouchX
 from dafoes_ros.msgs import stamp_to_ns
 from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
+from dafoes_ros.nodes.host.params import load_yaml_overrides
 from dafoes_ros.nodes.touch_x_bridge import TouchXBridge
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'touch_x_bridge.yaml'
 
 
 class Graph:
-    def __init__(self) -> None:
+    def __init__(self, **parameters: Any) -> None:
         self.host = InProcessHost(param_files=[CONFIG])
         self.node = self.host.add_node(
             TouchXBridge,
-            parameters={'server.port': 0, 'server.max_force_n': 2.0, 'diagnostics_period_s': 0.05},
+            parameters={
+                'server.port': 0,
+                'server.max_force_n': 2.0,
+                'diagnostics_period_s': 0.05,
+                'poll_rate_hz': 1000.0,
+                **parameters,
+            },
         )
         self.states: list[Any] = []
         self.diagnostics: list[Any] = []
@@ -54,17 +62,34 @@ def graph() -> Iterator[Graph]:
     g.host.shutdown()
 
 
+@pytest.fixture
+def graph_all() -> Iterator[Graph]:
+    g = Graph(publish_all=True)
+    yield g
+    g.host.shutdown()
+
+
 def test_parameters_come_from_the_config_file(graph: Graph) -> None:
     cfg = graph.node.config
-    assert (cfg.server.bind_host, cfg.server.peer_host, cfg.poll_rate_hz) == (
-        '127.0.0.1',
-        '127.0.0.1',
-        1000.0,
-    )
+    assert (cfg.server.bind_host, cfg.server.peer_host, cfg.publish_all) == ('127.0.0.1', '127.0.0.1', False)
     assert cfg.server.max_force_n == 2.0  # the override wins over the file
+    assert load_yaml_overrides(CONFIG, 'touch_x_bridge')['poll_rate_hz'] == 200.0  # teleop's servo rate
 
 
-def test_every_state_is_published_once_with_its_fields(graph: Graph) -> None:
+def test_the_default_publishes_the_newest_state_of_each_poll() -> None:
+    g = Graph(poll_rate_hz=200.0)
+    try:
+        g.run(300)  # 300 STATEs at 1 kHz, polled every 5 ms
+        assert 55 <= len(g.states) <= 61
+        seqs = [m.seq for m in g.states]
+        assert seqs == sorted(seqs) and min(np.diff(seqs)) >= 4  # each poll: its newest sample
+        assert g.states[-1].seq >= g.sim.sent[-1].seq - 5
+    finally:
+        g.host.shutdown()
+
+
+def test_every_state_is_published_once_with_its_fields(graph_all: Graph) -> None:
+    graph = graph_all
     graph.run(300)
     assert len(graph.states) > 250
     seqs = [m.seq for m in graph.states]

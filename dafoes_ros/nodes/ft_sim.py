@@ -7,29 +7,44 @@ frame, is what a contact-free tool weighs at the robot's current pose (from
 ``ft_compensation``) under ``gravity``, through the sensor orientation of the Elfin3 model
 with the ``tool`` frames (:func:`~dafoes_ros.core.ft_compensation.load_wrench`), plus the
 box's own ``sim.bias`` and Gaussian noise. With ``gravity``, ``load`` and ``tool`` equal to
-those of ``ft_compensation``, the compensated force at rest is the noise alone. Before the
-first joint state the arm is taken at its zero pose. The box streams on wall time: run it
-with ``realtime=True`` on the in-process host.
+those of ``ft_compensation``, the compensated force at rest is the noise alone; rather than
+copying them, name ``ft_compensation``'s parameter file in ``compensation_file`` (as
+config/sim.yaml does for ``sim:=true``): the box then takes ``gravity``, ``load`` and ``tool``
+from that file's ``ft_compensation`` section (checked as that node declares them), except
+where one of its own ``gravity``, ``load.*``, ``tool.*`` parameters is set to other than its
+default: that value wins (a tool model given outright, as the in-process rig of
+:mod:`~dafoes_ros.nodes.teleop_graph` gives it; ``compensation_file: ''`` makes all three its
+own). Before the first joint state the arm is taken at its zero pose. The box streams on
+wall time: run it with ``realtime=True`` on the in-process host.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dafoes_ros.core.ft_compensation import ToolLoad, Vec3, load_wrench
+from dafoes_ros.core.ft_compensation import CompensationConfig, ToolLoad, Vec3, load_wrench
 from dafoes_ros.core.kinematics import ToolConfig, elfin3_model
 from dafoes_ros.devices.sri_ft.sim import FtSimBox, FtSimConfig
+from dafoes_ros.errors import ParameterError
 from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
+from dafoes_ros.nodes.host.params import ParameterSet, declare_dataclass, merge_overrides
 from dafoes_ros.nodes.joint_state import ordered_positions
 from dafoes_ros.protocols.sri_ft import DEFAULT_PORT
 
+PACKAGE = 'dafoes_ros'
 SENSOR_FRAME = 'ft_sensor'
+#: The node whose parameter file ``compensation_file`` names.
+COMPENSATION_NODE = 'ft_compensation'
 #: The parameters ``ft_sim`` shares with ``ft_compensation`` (same names): the tool model.
 TOOL_MODEL_PARAMETERS = ('gravity', 'load.', 'tool.')
 
@@ -37,6 +52,78 @@ TOOL_MODEL_PARAMETERS = ('gravity', 'load.', 'tool.')
 def tool_model(compensation: Mapping[str, Any]) -> dict[str, Any]:
     """The tool-model entries of ``compensation``, the (flat) parameters of ``ft_compensation``."""
     return {k: v for k, v in compensation.items() if k.startswith(TOOL_MODEL_PARAMETERS)}
+
+
+def share_dirs() -> list[Path]:
+    """Where this package's data files (``config/``, ``launch/``) may be, in the order searched.
+
+    A source checkout (this module's repository, when it holds ``package.xml``), the
+    ``share/dafoes_ros`` folder of each ament prefix (``$AMENT_PREFIX_PATH``: a colcon or
+    apt install), then the one ``setup.py`` installs into the Python prefix.
+    """
+    dirs = []
+    checkout = Path(__file__).resolve().parents[2]
+    if (checkout / 'package.xml').is_file():
+        dirs.append(checkout)
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            dirs.append(Path(prefix) / 'share' / PACKAGE)
+    dirs.append(Path(sys.prefix) / 'share' / PACKAGE)
+    return dirs
+
+
+def package_file(path: str) -> Path:
+    """``path`` itself if absolute, else the first ``<share dir>/path`` that is a file (:func:`share_dirs`).
+
+    Raises:
+        ParameterError: A relative ``path`` found in none of the share directories.
+
+    """
+    given = Path(path).expanduser()
+    if given.is_absolute():
+        return given
+    candidates = [d / given for d in share_dirs()]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise ParameterError(
+        f'{path}: not found in the {PACKAGE} share directories {[str(d) for d in share_dirs()]}'
+    )
+
+
+@dataclass
+class ToolModel:
+    """The tool model the box weighs: ``gravity`` and ``load`` (Eq. 2), and the ``tool`` frames."""
+
+    gravity: Vec3
+    load: ToolLoad
+    tool: ToolConfig
+
+
+def compensation_tool_model(path: str) -> tuple[Path, ToolModel]:
+    """The tool model of the ``ft_compensation`` section of the parameter file ``path``.
+
+    The section is read as ``ft_compensation`` reads it (its own and the ``/**`` parameters,
+    typed as that node declares them; parameters it leaves out keep its defaults). Relative
+    paths are resolved with :func:`package_file`.
+
+    Raises:
+        ParameterError: No such file, not a parameter file, no ``ft_compensation``
+            parameters in it, a tool-model parameter of the wrong type or unknown to
+            ``ft_compensation`` (a misspelling), or a value ``ft_compensation`` refuses.
+
+    """
+    resolved = package_file(path)
+    overrides = merge_overrides([resolved], COMPENSATION_NODE, None)
+    if not overrides:
+        raise ParameterError(f'{resolved}: holds no {COMPENSATION_NODE!r} parameters')
+    params = ParameterSet(COMPENSATION_NODE, overrides)
+    compensation = declare_dataclass(params.declare, CompensationConfig)
+    tool = declare_dataclass(params.declare, ToolConfig, 'tool')
+    unknown = [n for n in params.undeclared() if n.startswith(TOOL_MODEL_PARAMETERS)]
+    if unknown:
+        raise ParameterError(f'node {COMPENSATION_NODE!r}: unknown parameter(s) {unknown} (from {resolved})')
+    return resolved, ToolModel(gravity=compensation.gravity, load=compensation.load, tool=tool)
 
 
 @dataclass
@@ -54,10 +141,41 @@ class FtSimNodeConfig:
     host: str = '127.0.0.1'
     port: int = DEFAULT_PORT
     joint_states_topic: str = topics.ROBOT_JOINT_STATES
+    #: ``ft_compensation``'s parameter file (relative: under the package share directory);
+    #: when set, its ``gravity``, ``load`` and ``tool`` stand for those of the three below
+    #: left at their defaults.
+    compensation_file: str = ''
     gravity: Vec3 = (0.0, 0.0, -9.81)
     load: ToolLoad = field(default_factory=ToolLoad)
     tool: ToolConfig = field(default_factory=ToolConfig)
     sim: FtSimSignal = field(default_factory=FtSimSignal)
+
+
+def _tool_model(cfg: FtSimNodeConfig) -> ToolModel:
+    return ToolModel(gravity=cfg.gravity, load=cfg.load, tool=cfg.tool)
+
+
+def _set_or(own: Any, default: Any, fallback: Any) -> Any:
+    """``own`` where it differs from ``default``, else ``fallback``; dataclasses field by field."""
+    if dataclasses.is_dataclass(own) and not isinstance(own, type):
+        fields = {
+            f.name: _set_or(getattr(own, f.name), getattr(default, f.name), getattr(fallback, f.name))
+            for f in dataclasses.fields(own)
+        }
+        return dataclasses.replace(own, **fields)
+    return own if own != default else fallback
+
+
+def _flat(obj: Any, prefix: str = '') -> dict[str, Any]:
+    """The leaves of a dataclass by parameter name (``load.mass``)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update(_flat(value, f'{prefix}{f.name}.'))
+        else:
+            out[f'{prefix}{f.name}'] = value
+    return out
 
 
 class FtSim(Node):
@@ -68,6 +186,18 @@ class FtSim(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.config = cfg = ctx.declare_config(FtSimNodeConfig)
+        if cfg.compensation_file:
+            try:
+                source, model = compensation_tool_model(cfg.compensation_file)
+            except ParameterError as exc:
+                raise ParameterError(f'node {ctx.name!r}: parameter compensation_file: {exc}') from None
+            own, default = _tool_model(cfg), _tool_model(FtSimNodeConfig())
+            used = _set_or(own, default, model)
+            self.config = cfg = dataclasses.replace(cfg, gravity=used.gravity, load=used.load, tool=used.tool)
+            kept = sorted(k for k, v in _flat(own).items() if v != _flat(default)[k])
+            ctx.logger.info(
+                '%s: tool model of %s%s', ctx.name, source, f' but its own {", ".join(kept)}' if kept else ''
+            )
         self.robot = elfin3_model(cfg.tool)
         self._gravity = np.asarray(cfg.gravity, dtype=float)
         self.joints_received = 0

@@ -127,21 +127,26 @@ class RecorderNode(Node):
             raise ParameterError(f'node {ctx.name!r}: {exc}') from None
         start = ctx.now_ns()
         self.bag_path = Path(cfg.output_dir) / (cfg.bag_name or default_bag_name(start))
+        # Subscribe first: a message type the ROS environment lacks fails here, before the bag
+        # folder exists (no empty bag is left behind). Nothing arrives before the node spins.
+        self._connections: dict[str, Connection] = {}
+        for topic, msgtype in pairs:
+            latched = topic in cfg.latched_topics
+            ctx.create_subscription(
+                msgtype, topic, self._recorder_of(topic), cfg.depth, raw=True, latched=latched
+            )
         custom = session_custom_data(vars(cfg.session), start)
         self.writer = BagWriter(self.bag_path, options=options, custom_data=custom).open()
         for topic, msgtype in pairs:
-            conn = self.writer.add_connection(topic, msgtype)
-            record = self._recorder_of(conn)
-            latched = topic in cfg.latched_topics
-            ctx.create_subscription(msgtype, topic, record, cfg.depth, raw=True, latched=latched)
+            self._connections[topic] = self.writer.add_connection(topic, msgtype)
         if cfg.chunk_interval_s > 0:
             ctx.create_timer(cfg.chunk_interval_s, self.writer.flush)
         ctx.add_on_shutdown(self.close)
         ctx.logger.info('recording %d topic(s) to %s', len(pairs), self.bag_path)
 
-    def _recorder_of(self, conn: Connection) -> Callable[[bytes], None]:
+    def _recorder_of(self, topic: str) -> Callable[[bytes], None]:
         def record(data: bytes) -> None:
-            self.writer.write(conn, self.ctx.now_ns(), data)
+            self.writer.write(self._connections[topic], self.ctx.now_ns(), data)
 
         return record
 

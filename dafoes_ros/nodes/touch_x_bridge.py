@@ -1,8 +1,11 @@
 """``touch_x_bridge``: the robot side of the Touch X TCP link (docs/protocols/touch_x.md).
 
 Listens on ``server.bind_host:server.port`` (loopback by default) and accepts only
-``server.peer_host``. Every STATE received is published once on ``state_topic``
-(``dafoes_msgs/HapticState``, stamped with the receive time); a stale leader (no STATE for
+``server.peer_host``. The Touch X sends STATEs at 1 kHz; the bridge polls the link at
+``poll_rate_hz`` (200 Hz, the rate teleop consumes) and publishes the newest STATE of each
+poll once on ``state_topic`` (``dafoes_msgs/HapticState``, stamped with the receive time;
+``seq`` tells how many were skipped). ``publish_all: true`` publishes every STATE instead.
+A stale leader (no STATE for
 ``server.stale_timeout_s``) publishes nothing and reports ERROR, never the old sample again.
 Force feedback from ``feedback_topic`` (``geometry_msgs/WrenchStamped``, force part, N) is
 clamped to ``server.max_force_n`` (counted) and sent to the haptic PC.
@@ -32,7 +35,8 @@ class TouchXBridgeConfig(DeviceNodeConfig):
     state_topic: str = topics.HAPTIC_STATE
     feedback_topic: str = topics.HAPTIC_FEEDBACK
     frame_id: str = 'touch_x_base'
-    poll_rate_hz: float = 1000.0
+    poll_rate_hz: float = 200.0
+    publish_all: bool = False
 
 
 class TouchXBridge(Node):
@@ -52,7 +56,8 @@ class TouchXBridge(Node):
         self.device = DeviceRunner(ctx, self.server, cfg, period_s=1.0 / cfg.poll_rate_hz, step=self._poll)
 
     def _poll(self) -> None:
-        for state in self.server.poll():
+        states = self.server.poll()
+        for state in states if self.config.publish_all else states[-1:]:
             self.device.publish(self._state_pub, self._to_msg(state))
 
     def _to_msg(self, state: proto.State) -> Any:

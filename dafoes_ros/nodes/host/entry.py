@@ -20,3 +20,12 @@ def ros_main(node_cls: type[Node]) -> Callable[[Sequence[str] | None], int]:
 
     main.__doc__ = f'Run the {node_cls.NAME} node under rclpy.'
     return main
+
+
+def run_composed(
+    node_classes: Sequence[type[Node]], argv: Sequence[str], *, executor: str, realtime_priority: int = 0
+) -> int:
+    """Run ``node_classes`` in this process on one rclpy executor (imported only now)."""
+    from dafoes_ros.nodes.host.rclpy_host import run_nodes
+
+    return run_nodes(node_classes, argv, executor=executor, realtime_priority=realtime_priority)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import array
 import importlib
 import logging
+import os
 import queue
 import signal
 import sys
@@ -25,7 +26,7 @@ from typing import Any, TypeVar
 import rclpy
 import rclpy.node
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
@@ -42,6 +43,10 @@ EXIT_ERROR = 1
 
 #: Longest wait of the executor before it checks for Ctrl-C, seconds.
 WAKE_S = 0.1
+
+#: Executors :func:`run_nodes` can use, and the default.
+EXECUTORS = ('events', 'single')
+DEFAULT_EXECUTOR = 'events'
 
 
 def message_class(msg_type: str) -> Any:
@@ -96,10 +101,13 @@ class _RclpyPublisher:
         self.topic = topic
         self.msg_type = msg_type
         self._pub = node.create_publisher(message_class(msg_type), topic, qos_profile(depth, latched))
+        #: Messages published so far (logged at shutdown, so a bag can be checked against it).
+        self.count = 0
 
     def publish(self, msg: Any) -> None:
         check_message(self.topic, self.msg_type, msg)
         self._pub.publish(serialize(msg, self.msg_type))
+        self.count += 1
 
 
 def _from_ros(value: Any, default: ParamValue) -> Any:
@@ -120,9 +128,16 @@ def override_source(args: Sequence[str]) -> str:
 
 
 class RclpyContext:
-    """The :class:`~dafoes_ros.nodes.host.interface.NodeContext` of one rclpy node."""
+    """The :class:`~dafoes_ros.nodes.host.interface.NodeContext` of one rclpy node.
 
-    def __init__(self, node: rclpy.node.Node, source: str = 'ROS parameter overrides') -> None:
+    ``post`` wakes the executor from another thread: through a guard condition, or through
+    ``executor.create_task`` when the executor given has no guard conditions (rclpy's events
+    executor queues tasks thread-safely).
+    """
+
+    def __init__(
+        self, node: rclpy.node.Node, source: str = 'ROS parameter overrides', executor: Executor | None = None
+    ) -> None:
         self.node = node
         self._source = source
         self._logger = logging.getLogger(f'dafoes.{node.get_name()}')
@@ -130,8 +145,13 @@ class RclpyContext:
         self._logger.setLevel(logging.DEBUG)
         self._logger.propagate = False
         self._posted: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
-        self._guard = node.create_guard_condition(self._run_posted)
+        self._wake: Callable[[], object]
+        if executor is not None and not isinstance(executor, SingleThreadedExecutor):
+            self._wake = lambda: executor.create_task(self._run_posted)
+        else:
+            self._wake = node.create_guard_condition(self._run_posted).trigger
         self.shutdown_callbacks: list[Callable[[], None]] = []
+        self.publishers: list[_RclpyPublisher] = []
 
     @property
     def name(self) -> str:
@@ -153,7 +173,9 @@ class RclpyContext:
     def create_publisher(
         self, msg_type: str, topic: str, depth: int = DEFAULT_DEPTH, *, latched: bool = False
     ) -> _RclpyPublisher:
-        return _RclpyPublisher(self.node, msg_type, topic, depth, latched)
+        publisher = _RclpyPublisher(self.node, msg_type, topic, depth, latched)
+        self.publishers.append(publisher)
+        return publisher
 
     def create_subscription(
         self,
@@ -186,7 +208,7 @@ class RclpyContext:
 
     def post(self, callback: Callable[[], None]) -> None:
         self._posted.put(callback)
-        self._guard.trigger()
+        self._wake()
 
     def _run_posted(self) -> None:
         while not self._posted.empty():
@@ -196,10 +218,36 @@ class RclpyContext:
         self.shutdown_callbacks.append(callback)
 
     def shutdown(self) -> None:
-        """Run what was posted, then the shutdown callbacks in the order they were added."""
+        """Run what was posted, then the shutdown callbacks in the order they were added.
+
+        Last, log how many messages each publisher sent (``published: /topic=N ...``).
+        """
         self._run_posted()
         for callback in self.shutdown_callbacks:
             callback()
+        counts = ' '.join(f'{p.topic}={p.count}' for p in self.publishers)
+        self._logger.info('published: %s', counts or '(no publishers)')
+
+
+def make_executor(kind: str) -> Executor:
+    """The executor named ``kind``: ``events`` (rclpy's C++ events executor) or ``single``.
+
+    ``events`` dispatches timers and subscriptions from C++ with a fraction of the
+    per-callback cost of the Python ``SingleThreadedExecutor``, which matters for a process
+    running several 200 Hz nodes; both run every callback in one thread.
+
+    Raises:
+        HostError: Unknown ``kind``.
+
+    """
+    if kind == 'events':
+        # rclpy.experimental (rclpy >= 7.1 on Jazzy); imported by name: the type stubs of the
+        # check environment predate it. It returns an object typed as an Executor.
+        events: Executor = importlib.import_module('rclpy.experimental').EventsExecutor()
+        return events
+    if kind == 'single':
+        return SingleThreadedExecutor()
+    raise HostError(f'executor {kind!r} is not one of {", ".join(EXECUTORS)}')
 
 
 def run_node(node_cls: type[Node], argv: Sequence[str] | None = None) -> int:
@@ -209,33 +257,105 @@ def run_node(node_cls: type[Node], argv: Sequence[str] | None = None) -> int:
     A :class:`~dafoes_ros.errors.DafoesError` is logged and gives :data:`EXIT_ERROR`; any
     other exception propagates after the node is shut down.
     """
+    return run_nodes([node_cls], argv)
+
+
+def request_realtime(priority: int) -> str:
+    """Ask the OS for ``SCHED_FIFO`` at ``priority`` for this process; return what happened, for the log.
+
+    Called before ``rclpy.init`` so the middleware's threads, created later, inherit it. The
+    OS may refuse (no ``CAP_SYS_NICE``, ``ulimit -r`` too low): the process then runs with
+    normal scheduling and says so. 0 asks for nothing.
+    """
+    if priority <= 0:
+        return ''
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        return f'real-time priority {priority} refused by the OS ({exc}); normal scheduling'
+    return f'real-time scheduling: SCHED_FIFO priority {priority}'
+
+
+def run_nodes(
+    node_classes: Sequence[type[Node]],
+    argv: Sequence[str] | None = None,
+    *,
+    executor: str = DEFAULT_EXECUTOR,
+    realtime_priority: int = 0,
+) -> int:
+    """Run several node classes in this process on one executor (ROS 2 composition).
+
+    Each node is a separate ``rclpy.node.Node`` (its own name, parameters and ``/rosout``
+    logger) built from the same ``--ros-args``: a parameters file gives each node its own
+    ``<name>:`` section. The nodes' code is the same as when each runs alone. Shutdown runs
+    each node's shutdown callbacks in the reverse order of construction; a
+    :class:`~dafoes_ros.errors.DafoesError` in any node stops all of them with
+    :data:`EXIT_ERROR`. ``realtime_priority`` > 0 asks for ``SCHED_FIFO`` (see
+    :func:`request_realtime`).
+    """
     args = list(sys.argv if argv is None else argv)
+    scheduling = request_realtime(realtime_priority)
     # rclpy's own SIGINT handler shuts the context down at once, so shutdown callbacks could
     # no longer publish (a final stop command, say). Ctrl-C and SIGTERM (``ros2 launch``
-    # escalates to it) raise KeyboardInterrupt instead; the short spin timeout lets the
-    # main thread see them within WAKE_S even when nothing arrives.
+    # escalates to it) only ask the spin loop to stop: the callback running when the signal
+    # arrives finishes, then the nodes shut down. The short spin timeout bounds the wait.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
-    ros_node = rclpy.node.Node(node_cls.NAME)
-    ctx = RclpyContext(ros_node, override_source(args))
-    executor = SingleThreadedExecutor()
+    source = override_source(args)
+    spinner = make_executor(executor)
+    stop = _StopRequest(spinner)
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    ros_nodes: list[rclpy.node.Node] = []
+    contexts: list[RclpyContext] = []
     status = 0
     try:
-        node_cls(ctx)
-        executor.add_node(ros_node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=WAKE_S)
+        for node_cls in node_classes:
+            ros_node = rclpy.node.Node(node_cls.NAME)
+            ros_nodes.append(ros_node)
+            ctx = RclpyContext(ros_node, source, spinner)
+            contexts.append(ctx)
+            if scheduling and len(contexts) == 1:
+                ctx.logger.log(logging.WARNING if 'refused' in scheduling else logging.INFO, '%s', scheduling)
+            node_cls(ctx)
+            spinner.add_node(ros_node)
+        while rclpy.ok() and not stop.requested:
+            spinner.spin_once(timeout_sec=WAKE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except DafoesError as exc:
-        ctx.logger.error('%s', exc)
+        (contexts[-1].logger if contexts else logging.getLogger('dafoes')).error('%s', exc)
         status = EXIT_ERROR
     finally:
         try:
-            ctx.shutdown()
+            _shutdown(contexts)
         finally:
-            executor.shutdown()
-            ros_node.destroy_node()
+            spinner.shutdown()
+            for ros_node in reversed(ros_nodes):
+                ros_node.destroy_node()
             rclpy.try_shutdown()
     return status
+
+
+class _StopRequest:
+    """Signal handler: note the request and wake the executor (no exception mid-callback)."""
+
+    def __init__(self, executor: Executor) -> None:
+        self.requested = False
+        self._executor = executor
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.requested = True
+        self._executor.wake()
+
+
+def _shutdown(contexts: Sequence[RclpyContext]) -> None:
+    """Shut each context down, last built first; re-raise the first failure after all ran."""
+    failure: BaseException | None = None
+    for ctx in reversed(contexts):
+        try:
+            ctx.shutdown()
+        except Exception as exc:
+            ctx.logger.error('shutdown failed: %s', exc)
+            failure = failure or exc
+    if failure is not None:
+        raise failure

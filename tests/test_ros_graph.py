@@ -1,0 +1,180 @@
+"""The simulated rig as a real ROS 2 graph: every node a process (or composed) over Fast DDS.
+
+Needs the environment of ``make ros-env`` (see tests/rosgraph.py); ``make test`` builds it and
+sets ``DAFOES_REQUIRE_ROS=1``, so there a missing environment fails instead of skipping.
+Functional checks only: rates, latency and CPU are measured by benchmarks/bench_ros_graph.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.rosgraph import (
+    PEER_NODES,
+    RIG_NODES,
+    ROOT,
+    SIM_CAMERA_EXTRINSICS,
+    Graph,
+    Process,
+    missing_environment,
+    node_params,
+    sim_overlay,
+    start_group,
+    wait_for,
+)
+
+pytestmark = pytest.mark.ros_graph
+
+#: Seconds the whole graph runs with every device streaming.
+RUN_S = 8.0
+#: Topics the default recorder config records (config/recorder.yaml).
+RECORDED = (
+    '/rig/state',
+    '/force/compensated',
+    '/camera/color/image_raw',
+    '/camera/color/camera_info',
+    '/tf_static',
+)
+#: Topics whose flow starts only once a simulated device streams (after discovery): counted exactly.
+DEVICE_DRIVEN = ('/rig/state', '/force/compensated')
+#: The camera publishes at once: frames before the recorder matched it may be missed, at most this many.
+CAMERA_STARTUP_FRAMES = 15
+#: What a node logs when the controller dropped out of online control, or servo stopped.
+SERVO_FAULTS = ('controller left online control', 'servo stopped', 'online control ended')
+
+
+@pytest.fixture(scope='module')
+def ros_ready() -> None:
+    reason = missing_environment()
+    if reason is not None:
+        if os.environ.get('DAFOES_REQUIRE_ROS') == '1':
+            pytest.fail(f'DAFOES_REQUIRE_ROS=1 but {reason}')
+        pytest.skip(reason)
+
+
+def fc_checkpoint(directory: Path) -> Path:
+    """A small, randomly initialised FC checkpoint (state only) in the live pipeline's format."""
+    sys.path.insert(0, str(ROOT / 'tests'))
+    from tests.test_inference_live import write_checkpoint
+
+    return write_checkpoint(directory, 'fc')
+
+
+@pytest.fixture(scope='module')
+def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """Run the simulated graph once: recorder, estimator, composed rig, camera, peers alone."""
+    work = tmp_path_factory.mktemp('graph')
+    overlay = sim_overlay(work, fc_checkpoint(work))
+    with Graph(work) as graph:
+        probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'))
+        recorder = graph.start('recorder', 'recorder', params=node_params('recorder', overlay))
+        estimator = graph.start(
+            'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
+        )
+        (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay)
+        ready = wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 60)
+        time.sleep(1.0)  # discovery among the started processes
+        camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
+        peers = start_group(graph, 'peers', PEER_NODES, 'separate', overlay)
+        time.sleep(RUN_S)
+        died = graph.dead()
+        status: dict[str, int | None] = {}
+        for p in [*peers, camera]:
+            status[p.name] = graph.stop(p)
+        time.sleep(0.5)  # the last samples reach their subscribers
+        for p in [rig, estimator, recorder, probe]:
+            status[p.name] = graph.stop(p)
+        yield {
+            'work': work,
+            'ready': ready,
+            'died': died,
+            'status': status,
+            'processes': {p.name: p for p in graph.processes},
+            'probe': json.loads((work / 'probe.json').read_text()),
+            'bag': work / 'bags' / 'session',
+        }
+
+
+def published(processes: dict[str, Process]) -> dict[str, int]:
+    """Messages per topic that the nodes logged at shutdown, over all processes."""
+    total: dict[str, int] = {}
+    for p in processes.values():
+        for topic, n in p.published().items():
+            total[topic] = total.get(topic, 0) + n
+    return total
+
+
+def test_every_process_ran_and_stopped_cleanly_on_sigint(session: dict[str, Any]) -> None:
+    assert session['ready'], 'the recorder or the estimator did not come up'
+    assert session['died'] == []
+    assert session['status'] == dict.fromkeys(session['status'], 0)
+    for name, process in session['processes'].items():
+        text = process.text()
+        assert 'Traceback' not in text and '[FATAL]' not in text, f'{name}:\n{text[-2000:]}'
+
+
+def test_every_custom_message_type_crosses_process_boundaries(session: dict[str, Any]) -> None:
+    arrivals = session['probe']['arrivals']
+    sent = published(session['processes'])
+    for topic in ('/haptic/state', '/rig/state', '/forceps/state', '/forceps/command'):
+        assert len(arrivals[topic]) > 0.5 * sent[topic] > 0, topic
+    haptic = np.array(session['probe']['values']['/haptic/state'])
+    assert np.isfinite(haptic).all() and np.ptp(haptic, axis=0).max() > 1e-3  # the stylus moved
+
+
+def test_the_estimated_force_is_published(session: dict[str, Any]) -> None:
+    assert len(session['probe']['arrivals']['/force/estimated']) >= 50
+    assert session['probe']['diagnostics']['force_estimator'].startswith('0:')
+
+
+def test_the_servo_never_left_online_control(session: dict[str, Any]) -> None:
+    for name, process in session['processes'].items():
+        faults = [line for line in process.text().splitlines() if any(f in line for f in SERVO_FAULTS)]
+        assert faults == [], f'{name}: {faults[:5]}'
+    assert len(session['probe']['arrivals']['/robot/joint_states']) > 0.5 * RUN_S * 200
+
+
+def test_the_bag_holds_every_message_published_on_its_topics(session: dict[str, Any]) -> None:
+    from tests.bagcheck import bag_info, mcap_messages, topic_counts
+
+    bag = session['bag']
+    info = bag_info(bag)  # metadata.yaml written: the bag was closed
+    in_bag = topic_counts(mcap_messages(bag))
+    sent = published(session['processes'])
+    assert info['message_count'] == sum(in_bag.values())
+    for topic in DEVICE_DRIVEN:
+        assert in_bag[topic] == sent[topic] > 0.5 * RUN_S * 200, topic
+    assert in_bag['/tf_static'] == sent['/tf_static'] == 1
+    for topic in ('/camera/color/image_raw', '/camera/color/camera_info'):
+        assert 0 <= sent[topic] - in_bag[topic] <= CAMERA_STARTUP_FRAMES, (topic, sent[topic], in_bag[topic])
+
+
+def test_the_bag_converts_and_carries_the_camera_extrinsics(session: dict[str, Any]) -> None:
+    out = session['work'] / 'scenes'
+    dafoes = Path(sys.executable).parent / 'dafoes'
+    run = subprocess.run(
+        [str(dafoes), 'bag2dataset', str(session['bag']), '--out', str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    (scene,) = [p for p in out.iterdir() if p.is_dir()]
+    meta = yaml.safe_load((scene / 'scene.yaml').read_text())
+    pose = np.array(meta['camera_extrinsics']['T_base_camera']).reshape(4, 4)
+    assert pose[:3, 3] == pytest.approx(SIM_CAMERA_EXTRINSICS['xyz'])
+    assert pose[:3, :3] == pytest.approx(np.diag([1.0, -1.0, -1.0]))  # 180 deg about x: looking down
+    labels = (scene / 'labels.csv').read_text().splitlines()
+    assert len(labels) > 0.5 * RUN_S * 200 and math.isfinite(float(labels[-1].split(',')[-1]))
