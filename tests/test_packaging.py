@@ -6,6 +6,7 @@ import ast
 import importlib
 import inspect
 import os
+import re
 import pkgutil
 import py_compile
 import runpy
@@ -92,6 +93,16 @@ def test_dafoes_ros_depends_on_dafoes_msgs_and_rclpy() -> None:
     run = {d.name for d in package.exec_depends}
     assert 'dafoes_msgs' in build & run
     assert {'rclpy', 'launch', 'launch_ros', 'sensor_msgs', 'geometry_msgs', 'diagnostic_msgs'} <= run
+
+
+def test_every_message_package_the_nodes_use_is_a_declared_dependency() -> None:
+    used = set()
+    for path in (ROOT / 'dafoes_ros').rglob('*.py'):
+        used |= set(re.findall(r"'([a-z0-9_]+)/msg/[A-Z][A-Za-z0-9]*'", path.read_text(encoding='utf-8')))
+    package = parse_package(ROOT / 'package.xml')
+    declared = {d.name for d in package.exec_depends} | {d.name for d in package.build_depends}
+    assert {'tf2_msgs', 'sensor_msgs', 'dafoes_msgs'} <= used
+    assert used <= declared, f'used but not in package.xml: {sorted(used - declared)}'
 
 
 def test_dafoes_msgs_is_an_interface_package() -> None:

@@ -178,3 +178,72 @@ def test_the_bag_converts_and_carries_the_camera_extrinsics(session: dict[str, A
     assert pose[:3, :3] == pytest.approx(np.diag([1.0, -1.0, -1.0]))  # 180 deg about x: looking down
     labels = (scene / 'labels.csv').read_text().splitlines()
     assert len(labels) > 0.5 * RUN_S * 200 and math.isfinite(float(labels[-1].split(',')[-1]))
+
+
+# -- bad input and faults on the real graph --------------------------------------------------
+
+
+@pytest.fixture
+def graph(ros_ready: None, tmp_path: Path) -> Iterator[Graph]:
+    with Graph(tmp_path) as g:
+        yield g
+
+
+def _diagnostics_probe(graph: Graph) -> Process:
+    probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(graph.workdir / 'probe.json'))
+    time.sleep(2.0)  # up and discovered before the process under test starts
+    return probe
+
+
+def _stopped_probe(graph: Graph, probe: Process) -> dict[str, Any]:
+    assert graph.stop(probe) == 0
+    data: dict[str, Any] = json.loads((graph.workdir / 'probe.json').read_text())
+    return data
+
+
+def test_a_missing_message_type_stops_the_recorder_clearly_and_leaves_no_bag(graph: Graph) -> None:
+    # The product environment without the test underlay: tf2_msgs/msg/TFMessage is not there.
+    graph.env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+        p for p in graph.env['AMENT_PREFIX_PATH'].split(os.pathsep) if 'test_support' not in p
+    )
+    graph.env['PYTHONPATH'] = os.pathsep.join(
+        p for p in graph.env['PYTHONPATH'].split(os.pathsep) if 'test_support' not in p
+    )
+    probe = _diagnostics_probe(graph)
+    overlay = sim_overlay(graph.workdir, None)
+    recorder = graph.start('recorder', 'recorder', params=node_params('recorder', overlay))
+    assert recorder.popen.wait(60) == 1
+    text = recorder.text()
+    assert "message type 'tf2_msgs/msg/TFMessage' is not available to rclpy" in text, text
+    assert 'Traceback' not in text
+    assert not (graph.workdir / 'bags').exists()  # no empty bag folder left behind
+    status = _stopped_probe(graph, probe)['diagnostics'].get('recorder', '')
+    assert status.startswith('2:stopped:') and 'tf2_msgs/msg/TFMessage' in status
+
+
+def test_a_wrong_parameter_file_names_the_parameter_and_the_file(graph: Graph) -> None:
+    wrong = graph.workdir / 'teleop_wrong.yaml'
+    wrong.write_text('teleop:\n  ros__parameters:\n    period_s: 5\n')  # an integer for a double
+    probe = _diagnostics_probe(graph)
+    teleop = graph.start('teleop', 'teleop', params=[ROOT / 'config' / 'teleop.yaml', wrong])
+    assert teleop.popen.wait(60) == 1
+    text = teleop.text()
+    assert 'period_s' in text and str(wrong) in text and 'double' in text, text
+    assert _stopped_probe(graph, probe)['diagnostics'].get('teleop', '').startswith('2:stopped:')
+
+
+def test_a_driver_started_before_its_peer_and_a_restarted_peer_reconnect(graph: Graph) -> None:
+    overlay = sim_overlay(graph.workdir, None)
+    probe = _diagnostics_probe(graph)
+    driver = graph.start('elfin_driver', 'elfin_driver', params=node_params('elfin_driver', overlay))
+    assert wait_for(lambda: 'connect failed' in driver.text(), 30), driver.text()
+    peer = graph.start('elfin_sim', 'elfin_sim', params=node_params('elfin_sim', overlay))
+    assert wait_for(lambda: driver.text().count('elfin3 connected') == 1, 30), driver.text()
+    assert graph.stop(peer) == 0  # the controller goes away ...
+    assert wait_for(lambda: 'connection lost' in driver.text() or 'link lost' in driver.text(), 30), driver.text()
+    graph.start('elfin_sim_again', 'elfin_sim', params=node_params('elfin_sim', overlay))
+    assert wait_for(lambda: driver.text().count('elfin3 connected') == 2, 30), driver.text()  # ... and back
+    time.sleep(1.5)  # a diagnostics period
+    assert graph.dead() == ['elfin_sim (exit 0)']
+    diagnostics = _stopped_probe(graph, probe)['diagnostics']
+    assert diagnostics['elfin3'].startswith('0:'), diagnostics

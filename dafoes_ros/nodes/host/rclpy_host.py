@@ -20,6 +20,7 @@ import os
 import queue
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -31,7 +32,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
 from dafoes_ros.errors import DafoesError, HostError
-from dafoes_ros.msgs import deserialize, new_message, serialize
+from dafoes_ros.msgs import deserialize, new_message, ns_to_stamp, serialize
 from dafoes_ros.nodes.host.checks import check_depth, check_message, check_period
 from dafoes_ros.nodes.host.interface import DEFAULT_DEPTH, Node, Timer
 from dafoes_ros.nodes.host.params import ParamValue, check_default, check_value, declare_dataclass
@@ -43,6 +44,9 @@ EXIT_ERROR = 1
 
 #: Longest wait of the executor before it checks for Ctrl-C, seconds.
 WAKE_S = 0.1
+
+#: Longest wait for a ``/diagnostics`` subscriber before a node's fatal error is published, seconds.
+FATAL_MATCH_S = 2.0
 
 #: Executors :func:`run_nodes` can use, and the default.
 EXECUTORS = ('events', 'single')
@@ -324,6 +328,8 @@ def run_nodes(
         pass
     except DafoesError as exc:
         (contexts[-1].logger if contexts else logging.getLogger('dafoes')).error('%s', exc)
+        if ros_nodes:
+            report_fatal(ros_nodes[-1], str(exc))
         status = EXIT_ERROR
     finally:
         try:
@@ -334,6 +340,33 @@ def run_nodes(
                 ros_node.destroy_node()
             rclpy.try_shutdown()
     return status
+
+
+def report_fatal(node: rclpy.node.Node, text: str) -> None:
+    """Publish the error that stops ``node`` on ``/diagnostics`` (level ERROR) for monitors.
+
+    Waits up to :data:`FATAL_MATCH_S` for a subscriber to match the new publisher, then a
+    moment for delivery: the process exits right after.
+    """
+    diagnostics = message_class('diagnostic_msgs/msg/DiagnosticArray')
+    publisher = node.create_publisher(diagnostics, '/diagnostics', QoSProfile(depth=1))
+    deadline = time.monotonic() + FATAL_MATCH_S
+    while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    status = {
+        'level': 2,
+        'name': node.get_name(),
+        'message': f'stopped: {text}',
+        'hardware_id': '',
+        'values': [],
+    }
+    array = new_message(
+        'diagnostic_msgs/msg/DiagnosticArray',
+        header=new_message('std_msgs/msg/Header', stamp=ns_to_stamp(time.time_ns()), frame_id=''),
+        status=[new_message('diagnostic_msgs/msg/DiagnosticStatus', **status)],
+    )
+    publisher.publish(serialize(array, 'diagnostic_msgs/msg/DiagnosticArray'))
+    time.sleep(0.1)
 
 
 class _StopRequest:

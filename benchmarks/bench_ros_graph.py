@@ -1,0 +1,276 @@
+"""The simulated rig as a ROS 2 graph over Fast DDS: rates, jitter, servo faults, tracking, CPU.
+
+Targets (idle 2-core machine, the full graph with the recorder and an FC force estimator):
+``/rig/state`` 200 Hz mean with p99 inter-arrival <= 7 ms, zero servo faults and zero
+"servo stopped" events over 5 minutes, tracking error within 2x of the in-process closed
+loop, and the whole graph on at most one core.
+
+Layouts, each run in turn in this process's run (the machine otherwise idle):
+
+- ``before``: one process per node, rclpy's ``SingleThreadedExecutor``, the Touch X bridge
+  publishing every 1 kHz sample (the layout and settings before composition);
+- ``separate``: one process per node as ``ros2 run`` starts each now (events executor,
+  haptic state at teleop's 200 Hz);
+- ``composed``: ours — the rig's six nodes in one ``compose`` process (``SCHED_FIFO`` when the
+  OS allows), the four simulated peers in another; camera, recorder and estimator alone.
+
+Baseline in the same run: the in-process closed loop (simulated clock) on the same stylus
+motion gives the reference tracking error. Tracking error: the measured tip (FK of
+``/robot/joint_states``) against the tip of the servo command one period (5 ms) earlier.
+Tracking ratio: the commanded tip's extent over ``scale`` x the stylus' extent (1.0: no
+motion lost). CPU: user + system time per process over the measured window, in cores. The
+probe that measures is a process of its own and is reported apart from the graph.
+
+Needs ``make ros-env``. ``python benchmarks/bench_ros_graph.py [--duration 300]
+[--baseline-duration 60] [--layouts before separate composed] [--json out.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / 'tests')]
+
+from dafoes_ros.core.kinematics import elfin3_model  # noqa: E402
+from dafoes_ros.devices.touch_x.motion import demo_motion  # noqa: E402
+from dafoes_ros.msgs import stamp_to_ns  # noqa: E402
+from dafoes_ros.nodes import topics  # noqa: E402
+from dafoes_ros.nodes.host.inprocess import InProcessHost  # noqa: E402
+from dafoes_ros.nodes.host.interface import Node, NodeContext  # noqa: E402
+from dafoes_ros.nodes.teleop_graph import simulated_teleop  # noqa: E402
+from tests.rosgraph import (  # noqa: E402
+    PEER_NODES,
+    RIG_NODES,
+    Graph,
+    Process,
+    cpu_seconds,
+    missing_environment,
+    node_params,
+    sim_overlay,
+    wait_for,
+)
+
+SERVO_NS = 5_000_000
+SCALE = 0.5  # config/teleop.yaml mapping.scale
+#: Log lines of a servo fault: the controller left online control, or the driver stopped servo.
+FAULTS = {'left_online': 'controller left online control', 'servo_stopped': 'servo stopped'}
+TOPICS = ('/rig/state', '/robot/joint_states', '/robot/servo_command', '/haptic/state', '/force/compensated',
+          '/force/estimated', '/forceps/state', '/camera/color/image_raw')
+RT_PRIORITY = 50
+
+
+def tracking(commands: list[tuple[int, list[float]]], measured: list[tuple[int, list[float]]]) -> np.ndarray:
+    """Per measured sample: |tip(measured) - tip(command of one servo period before)| (m)."""
+    robot = elfin3_model()
+    if not commands or not measured:
+        return np.array([])
+    c_stamps = np.array([t for t, _ in commands])
+    c_tips = np.array([robot.fk(np.array(q)).translation for _, q in commands])
+    errors = []
+    for t, q in measured:
+        i = int(np.searchsorted(c_stamps, t - SERVO_NS, side='right')) - 1
+        if i >= 0:
+            errors.append(float(np.linalg.norm(robot.fk(np.array(q)).translation - c_tips[i])))
+    return np.array(errors[len(errors) // 10 :])  # after the first tenth: the arm settles at start
+
+
+def tracking_ratio(commands: list[tuple[int, list[float]]], haptic: list[list[float]]) -> float:
+    """Extent of the commanded tip path over ``SCALE`` x the stylus' extent (largest axis each)."""
+    if not commands or not haptic:
+        return float('nan')
+    robot = elfin3_model()
+    tips = np.array([robot.fk(np.array(q)).translation for _, q in commands])
+    return float(np.ptp(tips, axis=0).max() / (SCALE * np.ptp(np.array(haptic), axis=0).max()))
+
+
+class _Recorder(Node):
+    """In-process probe: servo commands and measured joints with their stamps, stylus positions."""
+
+    NAME = 'probe'
+
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        self.commands: list[tuple[int, list[float]]] = []
+        self.measured: list[tuple[int, list[float]]] = []
+        self.haptic: list[list[float]] = []
+        joint = 'sensor_msgs/msg/JointState'
+        ctx.create_subscription(joint, topics.ROBOT_SERVO_COMMAND, self._into(self.commands), depth=100)
+        ctx.create_subscription(joint, topics.ROBOT_JOINT_STATES, self._into(self.measured), depth=100)
+        ctx.create_subscription('dafoes_msgs/msg/HapticState', topics.HAPTIC_STATE, self._hap, depth=100)
+
+    @staticmethod
+    def _into(out: list[tuple[int, list[float]]]) -> Any:
+        return lambda msg: out.append((stamp_to_ns(msg.header.stamp), [float(v) for v in msg.position]))
+
+    def _hap(self, msg: Any) -> None:
+        p = msg.pose.position
+        self.haptic.append([p.x, p.y, p.z])
+
+
+def in_process_reference(seconds: float) -> dict[str, float]:
+    """The closed loop on the in-process host (simulated clock), the demo square of touch_x_sim."""
+    loop = simulated_teleop(InProcessHost(), demo_motion(), teleop_parameters={'mapping.deadman': True})
+    probe = loop.host.add_node(_Recorder)
+    try:
+        loop.host.run_for(seconds)
+    finally:
+        loop.close()
+    errors = tracking(probe.commands, probe.measured)
+    return {
+        'tracking_median_mm': float(np.median(errors) * 1e3),
+        'tracking_p99_mm': float(np.percentile(errors, 99) * 1e3),
+        'tracking_ratio': tracking_ratio(probe.commands, probe.haptic),
+    }
+
+
+def start_layout(graph: Graph, layout: str, overlay: Path) -> dict[str, list[Process]]:
+    """Start the rig and peers of ``layout``; the groups of processes by role."""
+    if layout == 'composed':
+        rig = [graph.start('rig', 'compose', *RIG_NODES, '--realtime-priority', str(RT_PRIORITY),
+                           params=_files(RIG_NODES, overlay))]
+        return {'rig': rig}
+    executor = ['--executor', 'single'] if layout == 'before' else []
+    return {'rig': [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in RIG_NODES]}
+
+
+def start_peers(graph: Graph, layout: str, overlay: Path) -> list[Process]:
+    """The simulated devices: one process (``composed``) or one each."""
+    if layout == 'composed':
+        return [graph.start('peers', 'compose', *PEER_NODES, params=_files(PEER_NODES, overlay))]
+    executor = ['--executor', 'single'] if layout == 'before' else []
+    return [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in PEER_NODES]
+
+
+def _files(names: tuple[str, ...], overlay: Path) -> list[Path]:
+    own = [ROOT / 'config' / f'{n}.yaml' for n in names]
+    return [*own, ROOT / 'config' / 'sim.yaml', overlay]
+
+
+def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dict[str, Any]:
+    """Run the whole graph in ``layout`` for ``seconds``; its figures."""
+    work.mkdir(parents=True)
+    before = {'touch_x_bridge': {'poll_rate_hz': 1000.0, 'publish_all': True}} if layout == 'before' else {}
+    overlay = sim_overlay(work, checkpoint, **before)
+    executor = ['--executor', 'single'] if layout == 'before' else []
+    with Graph(work) as graph:
+        probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'))
+        recorder = graph.start('recorder', 'compose', 'recorder', *executor, params=node_params('recorder', overlay))
+        estimator = graph.start('force_estimator', 'compose', 'force_estimator', *executor,
+                                params=node_params('force_estimator', overlay))
+        groups = start_layout(graph, layout, overlay)
+        wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 120)
+        time.sleep(1.0)
+        camera = graph.start('camera', 'compose', 'camera', *executor, params=node_params('camera', overlay))
+        peers = start_peers(graph, layout, overlay)
+        time.sleep(5.0)  # connections up, arm settled
+        measured = [p for p in graph.processes]
+        cpu0, t0 = {p.name: cpu_seconds(p) for p in measured}, time.monotonic()
+        time.sleep(seconds)
+        cpu = {p.name: (cpu_seconds(p) - cpu0[p.name]) / (time.monotonic() - t0) for p in measured}
+        died = graph.dead()
+        for p in [*peers, camera]:
+            graph.stop(p)
+        time.sleep(0.5)
+        for p in [*groups['rig'], estimator, recorder, probe]:
+            graph.stop(p)
+    data = json.loads((work / 'probe.json').read_text())
+    window_ns = int(seconds * 1e9)
+    rates = {}
+    for topic in TOPICS:
+        arrivals = np.array(data['arrivals'][topic], dtype=np.int64)
+        arrivals = arrivals[arrivals >= arrivals[-1] - window_ns] if arrivals.size else arrivals
+        if arrivals.size < 3:
+            rates[topic] = {'n': int(arrivals.size)}
+            continue
+        gaps = np.diff(arrivals) / 1e6
+        rates[topic] = {
+            'rate_hz': float((arrivals.size - 1) / ((arrivals[-1] - arrivals[0]) / 1e9)),
+            'p50_ms': float(np.median(gaps)),
+            'p99_ms': float(np.percentile(gaps, 99)),
+            'max_ms': float(gaps.max()),
+        }
+    logs = '\n'.join(p.text() for p in graph.processes)
+    commands = list(zip(data['stamps']['/robot/servo_command'], data['values']['/robot/servo_command']))
+    joints = list(zip(data['stamps']['/robot/joint_states'], data['values']['/robot/joint_states']))
+    errors = tracking(commands, joints)
+    graph_cpu = {k: v for k, v in cpu.items() if k != 'probe'}
+    return {
+        'layout': layout,
+        'seconds': seconds,
+        'died': died,
+        'rates': rates,
+        'faults': {name: logs.count(text) for name, text in FAULTS.items()},
+        'tracking_median_mm': float(np.median(errors) * 1e3) if errors.size else float('nan'),
+        'tracking_p99_mm': float(np.percentile(errors, 99) * 1e3) if errors.size else float('nan'),
+        'tracking_ratio': tracking_ratio(commands, data['values']['/haptic/state']),
+        'cpu_cores': cpu,
+        'graph_cpu_cores': sum(graph_cpu.values()),
+        'rig_and_peers_cpu_cores': sum(v for k, v in graph_cpu.items() if k not in ('recorder', 'force_estimator',
+                                                                                    'camera')),
+        'realtime': 'SCHED_FIFO' in logs,
+    }
+
+
+def report(result: dict[str, Any], reference: dict[str, float]) -> None:
+    """Print one layout's figures."""
+    r = result
+    print(f"\n== {r['layout']} ({r['seconds']:.0f} s){' died: ' + str(r['died']) if r['died'] else ''}")
+    for topic, f in r['rates'].items():
+        if 'rate_hz' in f:
+            print(f"  {topic:26s} {f['rate_hz']:7.1f} Hz  p50 {f['p50_ms']:6.2f}  p99 {f['p99_ms']:6.2f}  "
+                  f"max {f['max_ms']:7.2f} ms")
+        else:
+            print(f"  {topic:26s} {f['n']} messages")
+    print(f"  servo faults: left online control {r['faults']['left_online']}, "
+          f"servo stopped {r['faults']['servo_stopped']}")
+    ratio = r['tracking_median_mm'] / reference['tracking_median_mm']
+    print(f"  tracking error median {r['tracking_median_mm']:.3f} mm, p99 {r['tracking_p99_mm']:.3f} mm "
+          f"({ratio:.2f}x the in-process loop); tracking ratio {r['tracking_ratio']:.3f}")
+    cpu = ', '.join(f'{k} {v:.3f}' for k, v in sorted(r['cpu_cores'].items(), key=lambda kv: -kv[1]))
+    print(f"  CPU (cores): graph {r['graph_cpu_cores']:.3f} (rig + peers {r['rig_and_peers_cpu_cores']:.3f}); {cpu}"
+          f"{'; rig SCHED_FIFO' if r['realtime'] else ''}")
+
+
+def main() -> int:
+    """Run the layouts, print them side by side with the in-process reference."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--duration', type=float, default=300.0, help='seconds for composed (default: %(default)s)')
+    parser.add_argument('--baseline-duration', type=float, default=60.0,
+                        help='seconds for the other layouts (default: %(default)s)')
+    parser.add_argument('--layouts', nargs='+', default=['before', 'separate', 'composed'],
+                        choices=['before', 'separate', 'composed'])
+    parser.add_argument('--json', type=Path, help='also write the figures here')
+    args = parser.parse_args()
+    reason = missing_environment()
+    if reason is not None:
+        print(f'bench_ros_graph: {reason}', file=sys.stderr)
+        return 1
+    from tests.test_inference_live import write_checkpoint
+
+    reference = in_process_reference(20.0)
+    print(f"in-process closed loop (simulated clock, 20 s): tracking error median "
+          f"{reference['tracking_median_mm']:.3f} mm, p99 {reference['tracking_p99_mm']:.3f} mm; "
+          f"tracking ratio {reference['tracking_ratio']:.3f}")
+    results = []
+    with tempfile.TemporaryDirectory(prefix='bench_ros_graph_') as tmp:
+        checkpoint = write_checkpoint(Path(tmp), 'fc')
+        for layout in args.layouts:
+            seconds = args.duration if layout == 'composed' else args.baseline_duration
+            results.append(run_layout(layout, seconds, Path(tmp) / layout, checkpoint))
+            report(results[-1], reference)
+    if args.json:
+        args.json.write_text(json.dumps({'reference': reference, 'layouts': results}, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
