@@ -11,11 +11,17 @@ teleop:
       max_angular_speed: 1.0             # tip target angular speed limit (rad/s)
       deadman: false                     # false: hold the grey button to reposition the stylus
     workspace:
-      centre: [0.45, 0.0, 0.10]          # calibrated box centre in the base frame (m)
+      centre: [0.30, 0.0, 0.04]          # calibrated box centre in the base frame (m); default:
+                                         # the home tip, where the whole box is reachable
       size: [0.150, 0.100, 0.030]        # the paper's 150 x 100 x 30 mm
       target_margin: 0.0005              # targets stay this far inside the box (m)
     safety:
-      leader_timeout_s: 0.004            # stylus silent this long: hold (within 2 servo cycles)
+      # Stylus silent this long: hold, keeping the leader reference (the arm catches up, rate
+      # limited, when samples resume). 20 ms = 4 samples of the 200 Hz haptic stream: DDS
+      # jitter (10-15 ms inter-arrival) seldom trips it, a cut link holds the arm within
+      # 5 servo cycles, and meanwhile the target moves at most 2 mm (0.1 m/s x 20 ms).
+      leader_timeout_s: 0.02
+      rereference_timeout_s: 0.5         # silent this long: re-reference the stylus on resume
       force_limit_n: 8.0                 # compensated force above this: stop until re-engaged
     grasp:
       grasp_min: 0.0

@@ -166,8 +166,8 @@ def wait_for(condition: Callable[[], bool], timeout_s: float, period_s: float = 
 #: The rig's nodes in the order they start, and the simulated device peers.
 RIG_NODES = ('touch_x_bridge', 'forceps_bridge', 'ft_sensor', 'ft_compensation', 'elfin_driver', 'teleop')
 PEER_NODES = ('elfin_sim', 'ft_sim', 'touch_x_sim', 'forceps_sim')
-#: Camera pose of the simulated graph: 0.35 m above the box, looking down (published on /tf_static).
-SIM_CAMERA_EXTRINSICS = {'xyz': [0.45, 0.0, 0.45], 'quaternion_xyzw': [1.0, 0.0, 0.0, 0.0]}
+#: Camera pose of the simulated graph: 0.35 m above the home tip, looking down (published on /tf_static).
+SIM_CAMERA_EXTRINSICS = {'xyz': [0.30, 0.0, 0.39], 'quaternion_xyzw': [1.0, 0.0, 0.0, 0.0]}
 
 Layout = str  # 'composed' (one process for the rig, one for the peers) or 'separate'
 

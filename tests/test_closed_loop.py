@@ -66,12 +66,12 @@ class Probe(Node):
 def rig() -> Any:
     loop = simulated_teleop(InProcessHost(), _circle())
     probe = loop.host.add_node(Probe)
-    yield loop.host, loop.leader, loop.teleop, probe, loop.robot
+    yield loop.host, loop.leader, loop.teleop, probe, loop.robot, loop.bridge
     loop.close()
 
 
 def test_tracks_the_leader_and_holds_when_the_link_is_cut(rig: Any) -> None:
-    host, device, teleop, probe, sim = rig
+    host, device, teleop, probe, sim, bridge = rig
     host.run_for(3.0)
     robot = elfin3_model()
     start = robot.fk(ELFIN3_HOME).translation
@@ -103,7 +103,9 @@ def test_tracks_the_leader_and_holds_when_the_link_is_cut(rig: Any) -> None:
         f'command latency median {np.median(latency_ms):.2f} ms, max {latency_ms.max():.2f} ms'
     )
 
-    # Cut the link mid-motion (the circle still runs): the command must hold within 2 cycles.
+    # Cut the link mid-motion (the circle still runs): the command must hold within
+    # leader_timeout_s plus one cycle, having moved at most max_speed x leader_timeout_s.
+    safety, mapping = teleop.config.safety, teleop.config.mapping
     device.set_motion(_circle(period_s=1.0))
     host.run_for(0.7)
     cut_ns = host.now_ns
@@ -114,8 +116,11 @@ def test_tracks_the_leader_and_holds_when_the_link_is_cut(rig: Any) -> None:
         t for (t, q), (_, q_prev) in zip(after[1:], after[:-1], strict=True) if not np.array_equal(q, q_prev)
     ]
     last_move = max(moving, default=cut_ns)
-    assert last_move - cut_ns <= 2 * SERVO_S * 1e9
-    assert probe.haptic[-1] <= cut_ns + 1_000_000  # at most the sample already in flight
+    assert last_move - cut_ns <= (safety.leader_timeout_s + SERVO_S) * 1e9
+    drift = np.linalg.norm(robot.fk(after[-1][1]).translation - robot.fk(after[0][1]).translation)
+    assert drift <= mapping.max_speed * (safety.leader_timeout_s + SERVO_S)
+    poll_ns = round(1e9 / bridge.config.poll_rate_hz)  # the bridge publishes the newest STATE per poll
+    assert probe.haptic[-1] <= cut_ns + max(poll_ns, 1_000_000)  # at most the sample in flight
     assert teleop.controller.mode.value == 'stale'
     assert teleop.controller.counts['leader_lost'] == 1
     held = after[-1][1]

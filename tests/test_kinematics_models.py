@@ -69,7 +69,7 @@ def test_elfin3_fk_matches_table_product(seed: int) -> None:
 def test_elfin3_home_points_the_forceps_down() -> None:
     pose = elfin3_model().fk(ELFIN3_HOME)
     assert pose.rotation[:, 2] == pytest.approx([0.0, 0.0, -1.0], abs=1e-3)
-    assert pose.translation == pytest.approx([0.45, 0.0, 0.10], abs=2e-3)
+    assert pose.translation == pytest.approx([0.30, 0.0, 0.04], abs=2e-4)  # the workspace centre
 
 
 def test_elfin3_sensor_and_flange_frames() -> None:

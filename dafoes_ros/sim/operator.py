@@ -33,8 +33,10 @@ TURN_SPEED_RAD_S = 0.4
 #: Idle time at the start, while the graph connects and teleop engages (s).
 SETTLE_S = 0.6
 #: Directions the tool is tilted towards (deg, about the base z axis from +x): leaning back
-#: towards the robot. From the home pose the Elfin3 reaches these tilts well (Jacobian smallest
-#: singular value > 0.08 up to 20 deg); tilting the other way drives joint 5 to its limit.
+#: towards the robot. From the home pose (ELFIN3_HOME, the phantom under its tip) the Elfin3
+#: reaches 20 deg tilts over the phantom in these directions (Jacobian smallest singular value
+#: > 0.07) and in the others too (> 0.09); tests/test_teleop_workspace_reach.py checks the
+#: whole workspace box.
 TILT_AZIMUTH_DEG = (90.0, 270.0)
 #: Approximate Touch X arm: shoulder position in the stylus frame (m), link lengths (m).
 _SHOULDER = np.array([0.0, 0.0, -0.11])

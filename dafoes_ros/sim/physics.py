@@ -87,7 +87,8 @@ class PhantomGeometry:
         size: Length (x) and width (y) of the block (m); the paper's 122 x 72 mm.
         base_thickness: Thickness of the base layer (m); the paper's 13 mm.
         top_thickness: Thickness of the optional second layer on top (m; 0: single layer).
-        centre: Centre of the top surface of the block at position 3 (base frame, m).
+        centre: Centre of the top surface of the block at position 3 (base frame, m): 5 mm
+            under the forceps tip at ``ELFIN3_HOME``, the centre of the teleop workspace.
         position: Which of the 5 positions, 1 cm apart along x (1..5; 3 is ``centre``).
 
     """
@@ -95,7 +96,7 @@ class PhantomGeometry:
     size: tuple[float, float] = (0.122, 0.072)
     base_thickness: float = 0.013
     top_thickness: float = 0.0
-    centre: Vec3 = (0.45, 0.0, 0.095)
+    centre: Vec3 = (0.30, 0.0, 0.035)
     position: int = 3
     position_spacing: float = 0.01
 

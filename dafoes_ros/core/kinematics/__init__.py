@@ -13,7 +13,8 @@ The whole API, in use::
 
 - :func:`elfin3_model` — 6 revolute joints (rad), tool frame = forceps tip (0.25 m along the
   flange z by default: a plausible value, the real offset must be calibrated). Frames
-  ``flange`` and ``ft_sensor`` too. :data:`ELFIN3_HOME` is a pose with the forceps down.
+  ``flange`` and ``ft_sensor`` too. :data:`ELFIN3_HOME` is a pose with the forceps down,
+  the centre of the default teleoperation workspace.
 - :func:`psm_model` — dVRK PSM (Large Needle Driver), 6 joints: yaw, pitch (rad),
   insertion (m), roll, wrist pitch, wrist yaw (rad); base = RCM. The 7th value of dVRK data
   (jaw) does not move the tip and is not part of the model.

@@ -34,10 +34,17 @@ ELFIN3_JOINTS: tuple[
     ((0.0, 0.0, 0.0), (1.5708, 0.0, 0.0), 3.14, 1.57, 34.0),
 )
 
-#: A configuration with the forceps pointing straight down, tip about 0.45 m in front of and
-#: 0.10 m above the base (rad, with the default tool);
-#: the default teleoperation workspace is centred on its tip.
-ELFIN3_HOME = np.array([0.0, -0.542, 0.764, 0.0, 1.835, 0.0])
+#: The home configuration (rad, with the default tool): forceps pointing straight down
+#: (``q5 = pi - q3 + q2``), tip at (0.30, 0.0, 0.04) m in the base frame, elbow up and the
+#: forearm about level. The default teleoperation workspace
+#: (:class:`dafoes_ros.core.teleop.WorkspaceConfig`, the paper's 150 x 100 x 30 mm box) is
+#: centred on this tip, and the home is chosen so that the whole box is reachable with margin:
+#: every point of a grid over it is solved within the joint limits, away from singularities,
+#: with the forceps vertical and tilted up to 20 deg in any direction, and the per-cycle IK
+#: tracks straight paths from here to every corner (tests/test_teleop_workspace_reach.py).
+#: The former home (tip at (0.45, 0, 0.10)) stretched the elbow: about a fifth of that box
+#: was out of reach.
+ELFIN3_HOME = np.array([0.0, 0.0894, 1.6986, 0.0, 1.5324, 0.0])
 
 Vec3 = tuple[float, float, float]
 

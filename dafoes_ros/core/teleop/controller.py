@@ -7,11 +7,18 @@ refusal of that cycle, which are also counted in :attr:`TeleopController.counts`
 
 Modes: ``waiting`` (no valid measured joints yet: nothing is sent), ``following``,
 ``clutched`` (clutch button held: hold, re-reference on release), ``stale`` (leader silent
-longer than ``safety.leader_timeout_s``: hold), ``stopped`` (force above
-``safety.force_limit_n`` or an invalid force: hold until :meth:`~TeleopController.reengage`).
-Holding repeats the last command, which is always inside every limit. After a re-engage or
-a refusal reported by the robot controller, commands restart from the measured joints (where
-the arm really is), with a new leader reference, so nothing jumps.
+longer than ``safety.leader_timeout_s``: hold, counted once per outage as ``leader_lost``),
+``stopped`` (force above ``safety.force_limit_n`` or an invalid force: hold until
+:meth:`~TeleopController.reengage`). Holding repeats the last command, which is always
+inside every limit.
+
+The leader reference (stylus and tip poses the relative mapping starts from) survives a
+short ``stale`` hold: when samples resume, the target continues from it, rate limited, so
+the arm catches up with the motion the stylus made meanwhile instead of losing it. It is
+dropped, and taken afresh where stylus and arm then are, by a clutch, a force stop, a
+re-engage, a refusal reported by the robot controller (commands then restart from the
+measured joints, where the arm really is) and a leader outage longer than
+``safety.rereference_timeout_s`` (counted as ``leader_rereferenced``); nothing jumps.
 """
 
 from __future__ import annotations
@@ -88,6 +95,7 @@ class TeleopController:
         self.guard = CommandGuard(self.robot, self.workspace, config.period_s)
         self.counts: Counter[str] = Counter()
         self._timeout_ns = round(config.safety.leader_timeout_s * 1e9)
+        self._rereference_ns = round(config.safety.rereference_timeout_s * 1e9)
         self._leader: pin.SE3 | None = None
         self._leader_ns: int | None = None
         self._clutch = False
@@ -95,6 +103,7 @@ class TeleopController:
         self._force = 0.0
         self._stopped = False
         self._resync = True
+        self._rereference = False
         self._q: np.ndarray | None = None
         self._tip = pin.SE3.Identity()
         self.mode = Mode.WAITING
@@ -111,6 +120,8 @@ class TeleopController:
         if pose is None:
             self.counts['leader_invalid'] += 1
             return False
+        if self._leader_ns is not None and now_ns - self._leader_ns > self._rereference_ns:
+            self._rereference = True  # a long outage, even if no cycle ran to see it
         self._leader, self._leader_ns = pose, now_ns
         self._clutch = bool(clutch) != self.config.mapping.deadman
         return True
@@ -161,9 +172,17 @@ class TeleopController:
             self.mode = Mode.WAITING
             return None
         self.mode = self._mode(now_ns)
+        if self.mode is Mode.STALE and self._leader_ns is not None:
+            self._rereference |= now_ns - self._leader_ns > self._rereference_ns
+        if self._rereference:
+            self._rereference = False
+            if self.mapping.engaged:
+                self.mapping.reset()
+                self.counts['leader_rereferenced'] += 1
         leader = self._leader
         if self.mode is not Mode.FOLLOWING or leader is None:
-            self.mapping.reset()
+            if self.mode is not Mode.STALE:
+                self.mapping.reset()  # clutch or stop: re-reference when following again
             return self._command(self._q, ())
         target, events = self.mapping.target(leader, self._tip)
         ik = self.ik.step(self._q, target)
