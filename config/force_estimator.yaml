@@ -3,6 +3,7 @@ force_estimator:
   ros__parameters:
     checkpoint: models/rvit.pt           # written by `dafoes train`; required
     device: auto                         # auto (cuda when available) | cpu | cuda
+    cpu_threads: 1                       # torch CPU threads; more spin idle cores between states (0: torch's default)
     frame_id: forceps_tip                # the estimate is in forceps-tip axes, like the labels
     image_width: 0                       # expected camera frame size; 0 = any
     image_height: 0

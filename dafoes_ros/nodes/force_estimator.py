@@ -74,6 +74,10 @@ class ForceEstimatorConfig:
 
     checkpoint: str = ''
     device: str = 'auto'
+    #: torch intra-op threads on the CPU. 1: a step of a small model costs ~0.5 ms of CPU; with
+    #: more, OpenMP's idle workers spin between the 5 ms state updates (measured here: 6 ms of
+    #: CPU per step with 2 threads). 0: torch's default (one per core).
+    cpu_threads: int = 1
     frame_id: str = 'forceps_tip'
     image_width: int = 0
     image_height: int = 0
@@ -143,6 +147,10 @@ class ForceEstimator(Node):
         if not cfg.checkpoint:
             raise ParameterError(f'node {ctx.name!r}: parameter checkpoint (a .pt file) is required')
         self.device = select_device(ctx.name, cfg.device)
+        if cfg.cpu_threads < 0:
+            raise ParameterError(f'node {ctx.name!r}: parameter cpu_threads must be >= 0, got {cfg.cpu_threads}')
+        if cfg.cpu_threads:
+            torch.set_num_threads(cfg.cpu_threads)
         try:
             self.estimator = LiveForceEstimator.from_file(cfg.checkpoint, device=self.device)
         except ModelError as exc:
