@@ -11,15 +11,18 @@ Layouts, each run in turn in this process's run (the machine otherwise idle):
   publishing every 1 kHz sample (the layout and settings before composition);
 - ``separate``: one process per node as ``ros2 run`` starts each now (events executor,
   haptic state at teleop's 200 Hz);
-- ``composed``: ours — the rig's six nodes in one ``compose`` process (``SCHED_FIFO`` when the
-  OS allows), the four simulated peers in another; camera, recorder and estimator alone.
+- ``composed``: ours — the rig's six nodes in one ``compose`` process, the four simulated peers
+  in another (both ``SCHED_FIFO`` when the OS allows: the simulated controller stands for a
+  real-time box); camera, recorder and estimator alone.
 
 Baseline in the same run: the in-process closed loop (simulated clock) on the same stylus
-motion gives the reference tracking error. Tracking error: the measured tip (FK of
-``/robot/joint_states``) against the tip of the servo command one period (5 ms) earlier.
-Tracking ratio: the commanded tip's extent over ``scale`` x the stylus' extent (1.0: no
-motion lost). CPU: user + system time per process over the measured window, in cores. The
-probe that measures is a process of its own and is reported apart from the graph.
+motion gives the reference tracking error. Tracking error (as tests/test_closed_loop.py
+defines it): the measured tip (FK of ``/robot/joint_states``) against the tip of the servo
+command one period (5 ms) earlier, by header stamps. Tracking ratio: the extent of the measured
+tip over ``scale`` x the stylus' extent, both from ``/rig/state`` (1.0: no motion lost). CPU:
+user + system time per process over the measured window, in cores. The probe that measures
+is a process of its own, listens only to what a user of the rig would (:data:`PROBED`), and
+is reported apart from the graph.
 
 Needs ``make ros-env``. ``python benchmarks/bench_ros_graph.py [--duration 300]
 [--baseline-duration 60] [--layouts before separate composed] [--json out.json]``
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import tempfile
 import time
@@ -59,41 +63,51 @@ from tests.rosgraph import (  # noqa: E402
     wait_for,
 )
 
-SERVO_NS = 5_000_000
 SCALE = 0.5  # config/teleop.yaml mapping.scale
+SERVO_NS = 5_000_000
+#: Topics whose values the probe keeps (for the tracking error).
+KEPT = ('/robot/servo_command', '/robot/joint_states')
 #: Log lines of a servo fault: the controller left online control, or the driver stopped servo.
 FAULTS = {'left_online': 'controller left online control', 'servo_stopped': 'servo stopped'}
-TOPICS = ('/rig/state', '/robot/joint_states', '/robot/servo_command', '/haptic/state', '/force/compensated',
-          '/force/estimated', '/forceps/state', '/camera/color/image_raw')
+#: What the probe listens to: what the recorder, the estimator, a haptic-feedback user and a
+#: joint-state viewer take (the rig's internal topics stay inside the composed process).
+PROBED = (
+    '/rig/state',
+    '/robot/joint_states',
+    '/robot/servo_command',
+    '/force/compensated',
+    '/force/estimated',
+    '/camera/color/image_raw',
+    '/diagnostics',
+)
 RT_PRIORITY = 50
 
 
 def tracking(commands: list[tuple[int, list[float]]], measured: list[tuple[int, list[float]]]) -> np.ndarray:
-    """Per measured sample: |tip(measured) - tip(command of one servo period before)| (m)."""
+    """Per measured sample after the first tenth: |tip(measured) - tip(command one period before)| (mm)."""
     robot = elfin3_model()
     if not commands or not measured:
         return np.array([])
     c_stamps = np.array([t for t, _ in commands])
     c_tips = np.array([robot.fk(np.array(q)).translation for _, q in commands])
     errors = []
-    for t, q in measured:
+    for t, q in measured[len(measured) // 10 :]:
         i = int(np.searchsorted(c_stamps, t - SERVO_NS, side='right')) - 1
         if i >= 0:
-            errors.append(float(np.linalg.norm(robot.fk(np.array(q)).translation - c_tips[i])))
-    return np.array(errors[len(errors) // 10 :])  # after the first tenth: the arm settles at start
+            errors.append(float(np.linalg.norm(robot.fk(np.array(q)).translation - c_tips[i])) * 1e3)
+    return np.array(errors)
 
 
-def tracking_ratio(commands: list[tuple[int, list[float]]], haptic: list[list[float]]) -> float:
-    """Extent of the commanded tip path over ``SCALE`` x the stylus' extent (largest axis each)."""
-    if not commands or not haptic:
+def tracking_ratio(rig: list[list[float]]) -> float:
+    """Extent of the measured tip over ``SCALE`` x the stylus' extent (largest axis each), from RigState."""
+    if not rig:
         return float('nan')
-    robot = elfin3_model()
-    tips = np.array([robot.fk(np.array(q)).translation for _, q in commands])
-    return float(np.ptp(tips, axis=0).max() / (SCALE * np.ptp(np.array(haptic), axis=0).max()))
+    values = np.array(rig)
+    return float(np.ptp(values[:, :3], axis=0).max() / (SCALE * np.ptp(values[:, 3:], axis=0).max()))
 
 
 class _Recorder(Node):
-    """In-process probe: servo commands and measured joints with their stamps, stylus positions."""
+    """In-process probe: servo commands and measured joints with their stamps, the tips of RigState."""
 
     NAME = 'probe'
 
@@ -101,51 +115,66 @@ class _Recorder(Node):
         super().__init__(ctx)
         self.commands: list[tuple[int, list[float]]] = []
         self.measured: list[tuple[int, list[float]]] = []
-        self.haptic: list[list[float]] = []
+        self.rig: list[list[float]] = []
         joint = 'sensor_msgs/msg/JointState'
         ctx.create_subscription(joint, topics.ROBOT_SERVO_COMMAND, self._into(self.commands), depth=100)
         ctx.create_subscription(joint, topics.ROBOT_JOINT_STATES, self._into(self.measured), depth=100)
-        ctx.create_subscription('dafoes_msgs/msg/HapticState', topics.HAPTIC_STATE, self._hap, depth=100)
+        ctx.create_subscription('dafoes_msgs/msg/RigState', topics.RIG_STATE, self._rig, depth=100)
 
     @staticmethod
     def _into(out: list[tuple[int, list[float]]]) -> Any:
         return lambda msg: out.append((stamp_to_ns(msg.header.stamp), [float(v) for v in msg.position]))
 
-    def _hap(self, msg: Any) -> None:
-        p = msg.pose.position
-        self.haptic.append([p.x, p.y, p.z])
+    def _rig(self, msg: Any) -> None:
+        r, h = msg.robot_pose.position, msg.haptic_pose.position
+        self.rig.append([r.x, r.y, r.z, h.x, h.y, h.z])
 
 
 def in_process_reference(seconds: float) -> dict[str, float]:
     """The closed loop on the in-process host (simulated clock), the demo square of touch_x_sim."""
-    loop = simulated_teleop(InProcessHost(), demo_motion(), teleop_parameters={'mapping.deadman': True})
-    probe = loop.host.add_node(_Recorder)
+    logging.disable(logging.WARNING)  # the square's corners touch the box: clamps are logged
     try:
-        loop.host.run_for(seconds)
+        loop = simulated_teleop(InProcessHost(), demo_motion(), teleop_parameters={'mapping.deadman': True})
+        probe = loop.host.add_node(_Recorder)
+        try:
+            loop.host.run_for(seconds)
+        finally:
+            loop.close()
     finally:
-        loop.close()
+        logging.disable(logging.NOTSET)
     errors = tracking(probe.commands, probe.measured)
     return {
-        'tracking_median_mm': float(np.median(errors) * 1e3),
-        'tracking_p99_mm': float(np.percentile(errors, 99) * 1e3),
-        'tracking_ratio': tracking_ratio(probe.commands, probe.haptic),
+        'tracking_median_mm': float(np.median(errors)),
+        'tracking_p99_mm': float(np.percentile(errors, 99)),
+        'tracking_ratio': tracking_ratio(probe.rig),
     }
 
 
 def start_layout(graph: Graph, layout: str, overlay: Path) -> dict[str, list[Process]]:
     """Start the rig and peers of ``layout``; the groups of processes by role."""
     if layout == 'composed':
-        rig = [graph.start('rig', 'compose', *RIG_NODES, '--realtime-priority', str(RT_PRIORITY),
-                           params=_files(RIG_NODES, overlay))]
+        rig = [
+            graph.start(
+                'rig',
+                'compose',
+                *RIG_NODES,
+                '--realtime-priority',
+                str(RT_PRIORITY),
+                params=_files(RIG_NODES, overlay),
+            )
+        ]
         return {'rig': rig}
     executor = ['--executor', 'single'] if layout == 'before' else []
-    return {'rig': [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in RIG_NODES]}
+    return {
+        'rig': [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in RIG_NODES]
+    }
 
 
 def start_peers(graph: Graph, layout: str, overlay: Path) -> list[Process]:
     """The simulated devices: one process (``composed``) or one each."""
     if layout == 'composed':
-        return [graph.start('peers', 'compose', *PEER_NODES, params=_files(PEER_NODES, overlay))]
+        priority = ['--realtime-priority', str(RT_PRIORITY)]
+        return [graph.start('peers', 'compose', *PEER_NODES, *priority, params=_files(PEER_NODES, overlay))]
     executor = ['--executor', 'single'] if layout == 'before' else []
     return [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in PEER_NODES]
 
@@ -162,10 +191,19 @@ def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dic
     overlay = sim_overlay(work, checkpoint, **before)
     executor = ['--executor', 'single'] if layout == 'before' else []
     with Graph(work) as graph:
-        probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'))
-        recorder = graph.start('recorder', 'compose', 'recorder', *executor, params=node_params('recorder', overlay))
-        estimator = graph.start('force_estimator', 'compose', 'force_estimator', *executor,
-                                params=node_params('force_estimator', overlay))
+        probe = graph.start(
+            'probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'), *PROBED
+        )
+        recorder = graph.start(
+            'recorder', 'compose', 'recorder', *executor, params=node_params('recorder', overlay)
+        )
+        estimator = graph.start(
+            'force_estimator',
+            'compose',
+            'force_estimator',
+            *executor,
+            params=node_params('force_estimator', overlay),
+        )
         groups = start_layout(graph, layout, overlay)
         wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 120)
         time.sleep(1.0)
@@ -185,7 +223,9 @@ def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dic
     data = json.loads((work / 'probe.json').read_text())
     window_ns = int(seconds * 1e9)
     rates = {}
-    for topic in TOPICS:
+    for topic in PROBED[:-1]:
+        if topic.startswith('/robot/'):
+            continue
         arrivals = np.array(data['arrivals'][topic], dtype=np.int64)
         arrivals = arrivals[arrivals >= arrivals[-1] - window_ns] if arrivals.size else arrivals
         if arrivals.size < 3:
@@ -199,9 +239,8 @@ def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dic
             'max_ms': float(gaps.max()),
         }
     logs = '\n'.join(p.text() for p in graph.processes)
-    commands = list(zip(data['stamps']['/robot/servo_command'], data['values']['/robot/servo_command']))
-    joints = list(zip(data['stamps']['/robot/joint_states'], data['values']['/robot/joint_states']))
-    errors = tracking(commands, joints)
+    stamped = {t: list(zip(data['stamps'][t], data['values'][t], strict=True)) for t in PROBED if t in KEPT}
+    errors = tracking(stamped['/robot/servo_command'], stamped['/robot/joint_states'])
     graph_cpu = {k: v for k, v in cpu.items() if k != 'probe'}
     return {
         'layout': layout,
@@ -209,13 +248,14 @@ def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dic
         'died': died,
         'rates': rates,
         'faults': {name: logs.count(text) for name, text in FAULTS.items()},
-        'tracking_median_mm': float(np.median(errors) * 1e3) if errors.size else float('nan'),
-        'tracking_p99_mm': float(np.percentile(errors, 99) * 1e3) if errors.size else float('nan'),
-        'tracking_ratio': tracking_ratio(commands, data['values']['/haptic/state']),
+        'tracking_median_mm': float(np.median(errors)) if errors.size else float('nan'),
+        'tracking_p99_mm': float(np.percentile(errors, 99)) if errors.size else float('nan'),
+        'tracking_ratio': tracking_ratio(data['values']['/rig/state']),
         'cpu_cores': cpu,
         'graph_cpu_cores': sum(graph_cpu.values()),
-        'rig_and_peers_cpu_cores': sum(v for k, v in graph_cpu.items() if k not in ('recorder', 'force_estimator',
-                                                                                    'camera')),
+        'rig_and_peers_cpu_cores': sum(
+            v for k, v in graph_cpu.items() if k not in ('recorder', 'force_estimator', 'camera')
+        ),
         'realtime': 'SCHED_FIFO' in logs,
     }
 
@@ -223,31 +263,50 @@ def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dic
 def report(result: dict[str, Any], reference: dict[str, float]) -> None:
     """Print one layout's figures."""
     r = result
-    print(f"\n== {r['layout']} ({r['seconds']:.0f} s){' died: ' + str(r['died']) if r['died'] else ''}")
+    print(f'\n== {r["layout"]} ({r["seconds"]:.0f} s){" died: " + str(r["died"]) if r["died"] else ""}')
     for topic, f in r['rates'].items():
         if 'rate_hz' in f:
-            print(f"  {topic:26s} {f['rate_hz']:7.1f} Hz  p50 {f['p50_ms']:6.2f}  p99 {f['p99_ms']:6.2f}  "
-                  f"max {f['max_ms']:7.2f} ms")
+            print(
+                f'  {topic:26s} {f["rate_hz"]:7.1f} Hz  p50 {f["p50_ms"]:6.2f}  p99 {f["p99_ms"]:6.2f}  '
+                f'max {f["max_ms"]:7.2f} ms'
+            )
         else:
-            print(f"  {topic:26s} {f['n']} messages")
-    print(f"  servo faults: left online control {r['faults']['left_online']}, "
-          f"servo stopped {r['faults']['servo_stopped']}")
+            print(f'  {topic:26s} {f["n"]} messages')
+    print(
+        f'  servo faults: left online control {r["faults"]["left_online"]}, '
+        f'servo stopped {r["faults"]["servo_stopped"]}'
+    )
     ratio = r['tracking_median_mm'] / reference['tracking_median_mm']
-    print(f"  tracking error median {r['tracking_median_mm']:.3f} mm, p99 {r['tracking_p99_mm']:.3f} mm "
-          f"({ratio:.2f}x the in-process loop); tracking ratio {r['tracking_ratio']:.3f}")
+    print(
+        f'  tracking error median {r["tracking_median_mm"]:.3f} mm, p99 {r["tracking_p99_mm"]:.3f} mm '
+        f'({ratio:.2f}x the in-process loop); tracking ratio {r["tracking_ratio"]:.3f}'
+    )
     cpu = ', '.join(f'{k} {v:.3f}' for k, v in sorted(r['cpu_cores'].items(), key=lambda kv: -kv[1]))
-    print(f"  CPU (cores): graph {r['graph_cpu_cores']:.3f} (rig + peers {r['rig_and_peers_cpu_cores']:.3f}); {cpu}"
-          f"{'; rig SCHED_FIFO' if r['realtime'] else ''}")
+    print(
+        f'  CPU (cores): graph {r["graph_cpu_cores"]:.3f} '
+        f'(rig + peers {r["rig_and_peers_cpu_cores"]:.3f}); {cpu}'
+        f'{"; rig SCHED_FIFO" if r["realtime"] else ""}'
+    )
 
 
 def main() -> int:
     """Run the layouts, print them side by side with the in-process reference."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--duration', type=float, default=300.0, help='seconds for composed (default: %(default)s)')
-    parser.add_argument('--baseline-duration', type=float, default=60.0,
-                        help='seconds for the other layouts (default: %(default)s)')
-    parser.add_argument('--layouts', nargs='+', default=['before', 'separate', 'composed'],
-                        choices=['before', 'separate', 'composed'])
+    parser.add_argument(
+        '--duration', type=float, default=300.0, help='seconds for composed (default: %(default)s)'
+    )
+    parser.add_argument(
+        '--baseline-duration',
+        type=float,
+        default=60.0,
+        help='seconds for the other layouts (default: %(default)s)',
+    )
+    parser.add_argument(
+        '--layouts',
+        nargs='+',
+        default=['before', 'separate', 'composed'],
+        choices=['before', 'separate', 'composed'],
+    )
     parser.add_argument('--json', type=Path, help='also write the figures here')
     args = parser.parse_args()
     reason = missing_environment()
@@ -257,9 +316,11 @@ def main() -> int:
     from tests.test_inference_live import write_checkpoint
 
     reference = in_process_reference(20.0)
-    print(f"in-process closed loop (simulated clock, 20 s): tracking error median "
-          f"{reference['tracking_median_mm']:.3f} mm, p99 {reference['tracking_p99_mm']:.3f} mm; "
-          f"tracking ratio {reference['tracking_ratio']:.3f}")
+    print(
+        f'in-process closed loop (simulated clock, 20 s): tracking error median '
+        f'{reference["tracking_median_mm"]:.3f} mm, p99 {reference["tracking_p99_mm"]:.3f} mm; '
+        f'tracking ratio {reference["tracking_ratio"]:.3f}'
+    )
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_ros_graph_') as tmp:
         checkpoint = write_checkpoint(Path(tmp), 'fc')

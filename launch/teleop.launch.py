@@ -122,7 +122,7 @@ def generate_launch_description() -> LaunchDescription:
                 actions=[
                     _compose(RIG, sim=False, condition=real_devices, realtime=True),
                     _compose(RIG, sim=True, condition=simulated, realtime=True),
-                    _compose(PEERS, sim=True, condition=simulated),
+                    _compose(PEERS, sim=True, condition=simulated, realtime=True),
                 ],
             ),
             GroupAction(

@@ -1,14 +1,17 @@
-"""A probe node for the graph over DDS: ``python tests/rosgraph_probe.py OUT.json [--ros-args ...]``.
+"""A probe node over DDS: ``python tests/rosgraph_probe.py OUT.json [TOPIC ...] [--ros-args ...]``.
 
-Subscribes to the rig's topics (decoded, so a custom type that does not cross the process
-boundary intact fails here), notes each message's arrival time (host clock) and header
-stamp, keeps the joints of servo commands and measured joints and the haptic positions
-(for tracking figures), and writes it all as JSON when it is stopped (SIGINT).
+Subscribes to the rig's topics (all of :data:`TOPICS`, or the ones named), decoding the
+project's own types (a custom type that does not cross the process boundary intact fails
+here), notes each message's arrival time (host clock) and header stamp, keeps the joints of
+servo commands and measured joints, the haptic positions, the measured and leader tip of
+``/rig/state`` and teleop's reported tracking error (for tracking figures), and writes it all
+as JSON when it is stopped (SIGINT).
 """
 
 from __future__ import annotations
 
 import json
+import struct
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,6 +37,9 @@ TOPICS = {
 }
 #: Topics whose values are kept (the rest: arrival and stamp only).
 KEEP = {'/robot/joint_states': 'position', '/robot/servo_command': 'position'}
+#: Topics decoded on arrival (the project's own types, the kept values, diagnostics); the
+#: others are taken raw and only their header stamp is read, so the probe stays light.
+DECODED = {'/haptic/state', '/rig/state', '/forceps/state', '/forceps/command', '/diagnostics', *KEEP}
 
 
 class GraphProbe(Node):
@@ -44,13 +50,26 @@ class GraphProbe(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.out = Path(sys.argv[1])
+        chosen = [a for a in sys.argv[2:] if a.startswith('/')] or list(TOPICS)
         self.arrivals: dict[str, list[int]] = {t: [] for t in TOPICS}
         self.stamps: dict[str, list[int]] = {t: [] for t in TOPICS}
-        self.values: dict[str, list[list[float]]] = {t: [] for t in (*KEEP, '/haptic/state')}
+        self.values: dict[str, list[list[float]]] = {t: [] for t in (*KEEP, '/haptic/state', '/rig/state')}
         self.diagnostics: dict[str, str] = {}
-        for topic, msgtype in TOPICS.items():
-            ctx.create_subscription(msgtype, topic, self._on(topic), depth=100)
+        self.teleop_tracking_mm: list[float] = []
+        for topic in chosen:
+            msgtype = TOPICS[topic]
+            raw = topic not in DECODED
+            callback = self._raw(topic) if raw else self._on(topic)
+            ctx.create_subscription(msgtype, topic, callback, 100, raw=raw)
         ctx.add_on_shutdown(self.write)
+
+    def _raw(self, topic: str) -> Any:
+        def record(data: bytes) -> None:
+            self.arrivals[topic].append(self.ctx.now_ns())
+            sec, nanosec = struct.unpack_from('<iI', data, 4)  # CDR header, then Header.stamp
+            self.stamps[topic].append(sec * 1_000_000_000 + nanosec)
+
+        return record
 
     def _on(self, topic: str) -> Any:
         def record(msg: Any) -> None:
@@ -58,6 +77,10 @@ class GraphProbe(Node):
             if topic == '/diagnostics':
                 for status in msg.status:
                     self.diagnostics[status.name] = f'{status.level}:{status.message}'
+                    if status.name == 'teleop':
+                        values = {kv.key: kv.value for kv in status.values}
+                        if 'tracking_error_mm' in values:
+                            self.teleop_tracking_mm.append(float(values['tracking_error_mm']))
                 return
             self.stamps[topic].append(stamp_to_ns(msg.header.stamp))
             if topic in KEEP:
@@ -65,12 +88,16 @@ class GraphProbe(Node):
             elif topic == '/haptic/state':
                 p = msg.pose.position
                 self.values[topic].append([p.x, p.y, p.z])
+            elif topic == '/rig/state':
+                r, h = msg.robot_pose.position, msg.haptic_pose.position
+                self.values[topic].append([r.x, r.y, r.z, h.x, h.y, h.z])
 
         return record
 
     def write(self) -> None:
         """Write what arrived as JSON to the output path."""
         data = {
+            'teleop_tracking_mm': self.teleop_tracking_mm,
             'arrivals': self.arrivals,
             'stamps': self.stamps,
             'values': self.values,
@@ -82,4 +109,5 @@ class GraphProbe(Node):
 if __name__ == '__main__':
     from dafoes_ros.nodes.host.rclpy_host import run_node
 
-    sys.exit(run_node(GraphProbe, [a for i, a in enumerate(sys.argv) if i != 1]))
+    ros = sys.argv.index('--ros-args') if '--ros-args' in sys.argv else len(sys.argv)
+    sys.exit(run_node(GraphProbe, [sys.argv[0], *sys.argv[ros:]]))

@@ -6,9 +6,9 @@ import ast
 import importlib
 import inspect
 import os
-import re
 import pkgutil
 import py_compile
+import re
 import runpy
 import subprocess
 import sys

@@ -34,6 +34,7 @@ from tests.rosgraph import (
     start_group,
     wait_for,
 )
+from tests.rosgraph_probe import TOPICS as PROBE_TOPICS
 
 pytestmark = pytest.mark.ros_graph
 
@@ -51,6 +52,9 @@ RECORDED = (
 DEVICE_DRIVEN = ('/rig/state', '/force/compensated')
 #: The camera publishes at once: frames before the recorder matched it may be missed, at most this many.
 CAMERA_STARTUP_FRAMES = 15
+#: What the probe listens to: every topic but the servo command, which therefore stays inside the
+#: composed rig process (its intra-process path), as does /ft/raw.
+PROBED = tuple(t for t in PROBE_TOPICS if t != '/robot/servo_command')
 #: What a node logs when the controller dropped out of online control, or servo stopped.
 SERVO_FAULTS = ('controller left online control', 'servo stopped', 'online control ended')
 
@@ -78,7 +82,9 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
     work = tmp_path_factory.mktemp('graph')
     overlay = sim_overlay(work, fc_checkpoint(work))
     with Graph(work) as graph:
-        probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'))
+        probe = graph.start(
+            'probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'), *PROBED
+        )
         recorder = graph.start('recorder', 'recorder', params=node_params('recorder', overlay))
         estimator = graph.start(
             'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
@@ -240,7 +246,9 @@ def test_a_driver_started_before_its_peer_and_a_restarted_peer_reconnect(graph: 
     peer = graph.start('elfin_sim', 'elfin_sim', params=node_params('elfin_sim', overlay))
     assert wait_for(lambda: driver.text().count('elfin3 connected') == 1, 30), driver.text()
     assert graph.stop(peer) == 0  # the controller goes away ...
-    assert wait_for(lambda: 'connection lost' in driver.text() or 'link lost' in driver.text(), 30), driver.text()
+    assert wait_for(lambda: 'connection lost' in driver.text() or 'link lost' in driver.text(), 30), (
+        driver.text()
+    )
     graph.start('elfin_sim_again', 'elfin_sim', params=node_params('elfin_sim', overlay))
     assert wait_for(lambda: driver.text().count('elfin3 connected') == 2, 30), driver.text()  # ... and back
     time.sleep(1.5)  # a diagnostics period

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -92,26 +93,46 @@ def typestore() -> Typestore:
     return store
 
 
-def _default(node: tuple[Any, Any]) -> Any:
+#: ROS defaults of the base types that are not integers.
+_BASE_DEFAULTS: dict[str, Any] = {'string': '', 'wstring': '', 'bool': False, 'float32': 0.0, 'float64': 0.0}
+
+
+def _default_maker(node: tuple[Any, Any]) -> Callable[[], Any]:
+    """A function returning a fresh ROS default of the field type ``node`` (built once per type)."""
     kind, arg = node
-    if kind == 1:  # BASE
+    if kind == 1:  # BASE: immutable, shared
         base = arg[0]
-        if base == 'string' or base == 'wstring':
-            return ''
-        if base == 'bool':
-            return False
-        if base in ('float32', 'float64'):
-            return 0.0
-        return 0
+        value: Any = _BASE_DEFAULTS.get(base, 0)
+        return lambda: value
     if kind == 2:  # NAME
-        return new_message(arg)
+        return _factory(arg)
     sub, count = arg
     if sub[0] == 1 and sub[1][0] in _NUMPY_DTYPES:
-        length = count if kind == 3 else 0
-        return np.zeros(length, dtype=_NUMPY_DTYPES[sub[1][0]])
+        length, dtype = (count if kind == 3 else 0), _NUMPY_DTYPES[sub[1][0]]
+        return lambda: np.zeros(length, dtype=dtype)
     if kind == 3:
-        return [_default(sub) for _ in range(count)]
-    return []
+        element = _default_maker(sub)
+        return lambda: [element() for _ in range(count)]
+    return list
+
+
+@cache
+def _factory(typename: str) -> Callable[..., Any]:
+    """``new_message`` for one type: its field names and default makers looked up once."""
+    store = typestore()
+    if typename not in store.fielddefs:
+        raise MessageError(f'unknown message type {typename!r}')
+    cls = store.types[typename]
+    makers = [(name, _default_maker(node)) for name, node in store.fielddefs[typename][1]]
+    names = frozenset(name for name, _ in makers)
+
+    def build(**fields: Any) -> Any:
+        if not names.issuperset(fields):
+            unknown = sorted(set(fields) - names)
+            raise MessageError(f'{typename} has no field(s) {unknown}; fields are {[n for n, _ in makers]}')
+        return cls(**{name: fields[name] if name in fields else make() for name, make in makers})
+
+    return build
 
 
 def new_message(typename: str, **fields: Any) -> Any:
@@ -125,19 +146,7 @@ def new_message(typename: str, **fields: Any) -> Any:
         MessageError: Unknown type or field name.
 
     """
-    store = typestore()
-    if typename not in store.fielddefs:
-        raise MessageError(f'unknown message type {typename!r}')
-    _, fielddefs = store.fielddefs[typename]
-    names = [name for name, _ in fielddefs]
-    unknown = set(fields) - set(names)
-    if unknown:
-        raise MessageError(f'{typename} has no field(s) {sorted(unknown)}; fields are {names}')
-    values = {
-        name: fields[name] if name in fields else _default(node)
-        for name, node in fielddefs
-    }
-    return store.types[typename](**values)
+    return _factory(typename)(**fields)
 
 
 def serialize(message: Any, typename: str | None = None) -> bytes:

@@ -148,7 +148,9 @@ class ForceEstimator(Node):
             raise ParameterError(f'node {ctx.name!r}: parameter checkpoint (a .pt file) is required')
         self.device = select_device(ctx.name, cfg.device)
         if cfg.cpu_threads < 0:
-            raise ParameterError(f'node {ctx.name!r}: parameter cpu_threads must be >= 0, got {cfg.cpu_threads}')
+            raise ParameterError(
+                f'node {ctx.name!r}: parameter cpu_threads must be >= 0, got {cfg.cpu_threads}'
+            )
         if cfg.cpu_threads:
             torch.set_num_threads(cfg.cpu_threads)
         try:

@@ -78,10 +78,13 @@ def png_params(level: int) -> list[int]:
     if not 0 <= level <= 9:
         raise FrameError(f'PNG compression level must be 0..9, got {level}')
     params = [cv2.IMWRITE_PNG_COMPRESSION, level]
-    if level == 0:
+    # The row filter option is OpenCV 4.12+ (which needs numpy 2); 4.11 keeps libpng's choice.
+    has_filter = hasattr(cv2, 'IMWRITE_PNG_FILTER')
+    if level == 0 and has_filter:
         params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
     elif level == 1:
-        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
+        if has_filter:
+            params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
         params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
     return params
 

@@ -14,6 +14,7 @@ Only ``dafoes_ros.nodes.host.entry`` imports this module, and only when a node r
 from __future__ import annotations
 
 import array
+import gc
 import importlib
 import logging
 import os
@@ -35,6 +36,7 @@ from dafoes_ros.errors import DafoesError, HostError
 from dafoes_ros.msgs import deserialize, new_message, ns_to_stamp, serialize
 from dafoes_ros.nodes.host.checks import check_depth, check_message, check_period
 from dafoes_ros.nodes.host.interface import DEFAULT_DEPTH, Node, Timer
+from dafoes_ros.nodes.host.local_bus import LocalBus, LocalSubscription
 from dafoes_ros.nodes.host.params import ParamValue, check_default, check_value, declare_dataclass
 
 C = TypeVar('C')
@@ -101,15 +103,43 @@ def qos_profile(depth: int, latched: bool) -> QoSProfile:
 
 
 class _RclpyPublisher:
-    def __init__(self, node: rclpy.node.Node, msg_type: str, topic: str, depth: int, latched: bool) -> None:
+    """Publishes CDR bytes, or hands the message to the subscriptions of its own process.
+
+    A message on a volatile (not latched) topic without a matched subscription reaches no one,
+    so it is dropped before serialization (``/robot/ee_pose`` without a viewer, say). In a
+    composed process (``bus`` given), a volatile topic whose every matched subscription is in
+    this process is delivered within it (:mod:`~dafoes_ros.nodes.host.local_bus`).
+    :attr:`count` counts the messages that went out, either way.
+    """
+
+    def __init__(
+        self,
+        node: rclpy.node.Node,
+        msg_type: str,
+        topic: str,
+        depth: int,
+        latched: bool,
+        bus: LocalBus | None,
+    ) -> None:
         self.topic = topic
         self.msg_type = msg_type
         self._pub = node.create_publisher(message_class(msg_type), topic, qos_profile(depth, latched))
+        self._resolved = self._pub.topic_name
+        self._latched = latched
+        self._bus = bus
         #: Messages published so far (logged at shutdown, so a bag can be checked against it).
         self.count = 0
 
     def publish(self, msg: Any) -> None:
         check_message(self.topic, self.msg_type, msg)
+        if not self._latched:
+            matched = self._pub.get_subscription_count()
+            local = self._bus.local_count(self._resolved) if self._bus is not None else 0
+            if matched <= local:
+                if local and self._bus is not None:
+                    self._bus.deliver(self._resolved, self.msg_type, msg)
+                    self.count += 1
+                return
         self._pub.publish(serialize(msg, self.msg_type))
         self.count += 1
 
@@ -136,11 +166,16 @@ class RclpyContext:
 
     ``post`` wakes the executor from another thread: through a guard condition, or through
     ``executor.create_task`` when the executor given has no guard conditions (rclpy's events
-    executor queues tasks thread-safely).
+    executor queues tasks thread-safely). The contexts of a composed process share one
+    :class:`~dafoes_ros.nodes.host.local_bus.LocalBus`.
     """
 
     def __init__(
-        self, node: rclpy.node.Node, source: str = 'ROS parameter overrides', executor: Executor | None = None
+        self,
+        node: rclpy.node.Node,
+        source: str = 'ROS parameter overrides',
+        executor: Executor | None = None,
+        bus: LocalBus | None = None,
     ) -> None:
         self.node = node
         self._source = source
@@ -156,6 +191,7 @@ class RclpyContext:
             self._wake = node.create_guard_condition(self._run_posted).trigger
         self.shutdown_callbacks: list[Callable[[], None]] = []
         self.publishers: list[_RclpyPublisher] = []
+        self._bus = bus
 
     @property
     def name(self) -> str:
@@ -177,7 +213,7 @@ class RclpyContext:
     def create_publisher(
         self, msg_type: str, topic: str, depth: int = DEFAULT_DEPTH, *, latched: bool = False
     ) -> _RclpyPublisher:
-        publisher = _RclpyPublisher(self.node, msg_type, topic, depth, latched)
+        publisher = _RclpyPublisher(self.node, msg_type, topic, depth, latched, self._bus)
         self.publishers.append(publisher)
         return publisher
 
@@ -196,9 +232,11 @@ class RclpyContext:
         def on_raw(data: bytes) -> None:
             callback(data if raw else deserialize(data, msg_type))
 
-        self.node.create_subscription(
+        sub = self.node.create_subscription(
             message_class(msg_type), topic, on_raw, qos_profile(depth, latched), raw=True
         )
+        if self._bus is not None and not latched:
+            self._bus.subscribe(sub.topic_name, LocalSubscription(msg_type, callback, raw))
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         check_period(self.name, period_s)
@@ -311,17 +349,21 @@ def run_nodes(
     signal.signal(signal.SIGTERM, stop)
     ros_nodes: list[rclpy.node.Node] = []
     contexts: list[RclpyContext] = []
+    bus = LocalBus() if len(node_classes) > 1 else None
     status = 0
     try:
         for node_cls in node_classes:
             ros_node = rclpy.node.Node(node_cls.NAME)
             ros_nodes.append(ros_node)
-            ctx = RclpyContext(ros_node, source, spinner)
+            ctx = RclpyContext(ros_node, source, spinner, bus)
             contexts.append(ctx)
             if scheduling and len(contexts) == 1:
                 ctx.logger.log(logging.WARNING if 'refused' in scheduling else logging.INFO, '%s', scheduling)
             node_cls(ctx)
             spinner.add_node(ros_node)
+        # What start-up allocated (modules, models, robot models) lives as long as the process:
+        # out of the collector's sight, a full collection walks only what the loop allocates.
+        gc.freeze()
         while rclpy.ok() and not stop.requested:
             spinner.spin_once(timeout_sec=WAKE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
