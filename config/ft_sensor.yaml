@@ -15,5 +15,5 @@ ft_sensor:
     topic: /ft/raw             # geometry_msgs/WrenchStamped, sensor frame, uncompensated
     diagnostics_topic: /diagnostics
     frame_id: ft_sensor
-    poll_period_s: 0.002
+    poll_period_s: 0.005       # read every frame received, at the 200 Hz stream rate
     diagnostics_period_s: 1.0

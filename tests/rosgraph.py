@@ -187,14 +187,25 @@ def write_overlay(path: Path, sections: dict[str, dict[str, object]]) -> Path:
 
 
 def start_group(
-    graph: Graph, label: str, names: Sequence[str], layout: Layout, overlay: Path | None
+    graph: Graph,
+    label: str,
+    names: Sequence[str],
+    layout: Layout,
+    overlay: Path | None,
+    *,
+    realtime_priority: int = 0,
 ) -> list[Process]:
-    """Start ``names`` as one ``compose`` process (``composed``) or one process each (``separate``)."""
+    """Start ``names`` as one ``compose`` process (``composed``) or one process each (``separate``).
+
+    ``realtime_priority`` > 0: the composed process asks for ``SCHED_FIFO`` (as the launch's
+    ``realtime_priority`` argument does).
+    """
     if layout == 'composed' and len(names) > 1:
         # Every node's own file first, then what overrides them all: the sim file, the overlay.
         own = [CONFIG / f'{n}.yaml' for n in names if (CONFIG / f'{n}.yaml').exists()]
         params = own + [p for p in node_params(names[0], overlay) if p.name != f'{names[0]}.yaml']
-        return [graph.start(label, 'compose', *names, params=params)]
+        priority = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
+        return [graph.start(label, 'compose', *names, *priority, params=params)]
     return [graph.start(n, n, params=node_params(n, overlay)) for n in names]
 
 

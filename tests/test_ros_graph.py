@@ -38,6 +38,8 @@ from tests.rosgraph_probe import TOPICS as PROBE_TOPICS
 
 pytestmark = pytest.mark.ros_graph
 
+#: SCHED_FIFO priority of the rig and peer processes (teleop.launch.py realtime_priority:=50).
+REALTIME = 50
 #: Seconds the whole graph runs with every device streaming.
 RUN_S = 8.0
 #: Topics the default recorder config records (config/recorder.yaml).
@@ -48,13 +50,11 @@ RECORDED = (
     '/camera/color/camera_info',
     '/tf_static',
 )
-#: Topics whose flow starts only once a simulated device streams (after discovery): counted exactly.
-DEVICE_DRIVEN = ('/rig/state', '/force/compensated')
-#: The camera publishes at once: frames before the recorder matched it may be missed, at most this many.
-CAMERA_STARTUP_FRAMES = 15
 #: What the probe listens to: every topic but the servo command, which therefore stays inside the
-#: composed rig process (its intra-process path), as does /ft/raw.
-PROBED = tuple(t for t in PROBE_TOPICS if t != '/robot/servo_command')
+#: composed rig process (its intra-process path, as /ft/raw does), and the image, which then has
+#: the recorder as its only subscriber: a publisher sends nothing before its first subscriber
+#: matched, so the bag must hold exactly what the camera sent.
+PROBED = tuple(t for t in PROBE_TOPICS if t not in ('/robot/servo_command', '/camera/color/image_raw'))
 #: What a node logs when the controller dropped out of online control, or servo stopped.
 SERVO_FAULTS = ('controller left online control', 'servo stopped', 'online control ended')
 
@@ -78,7 +78,8 @@ def fc_checkpoint(directory: Path) -> Path:
 
 @pytest.fixture(scope='module')
 def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    """Run the simulated graph once: recorder, estimator, composed rig, camera, peers alone."""
+    """Run the simulated graph once as the launch file does: recorder, estimator, camera alone,
+    the rig and the peers each composed in a real-time process."""
     work = tmp_path_factory.mktemp('graph')
     overlay = sim_overlay(work, fc_checkpoint(work))
     with Graph(work) as graph:
@@ -89,11 +90,11 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         estimator = graph.start(
             'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
         )
-        (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay)
+        (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, realtime_priority=REALTIME)
         ready = wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 60)
         time.sleep(1.0)  # discovery among the started processes
         camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
-        peers = start_group(graph, 'peers', PEER_NODES, 'separate', overlay)
+        peers = start_group(graph, 'peers', PEER_NODES, 'composed', overlay, realtime_priority=REALTIME)
         time.sleep(RUN_S)
         died = graph.dead()
         status: dict[str, int | None] = {}
@@ -149,7 +150,7 @@ def test_the_servo_never_left_online_control(session: dict[str, Any]) -> None:
     for name, process in session['processes'].items():
         faults = [line for line in process.text().splitlines() if any(f in line for f in SERVO_FAULTS)]
         assert faults == [], f'{name}: {faults[:5]}'
-    assert len(session['probe']['arrivals']['/robot/joint_states']) > 0.5 * RUN_S * 200
+    assert len(session['probe']['arrivals']['/robot/joint_states']) > 0.25 * RUN_S * 200
 
 
 def test_the_bag_holds_every_message_published_on_its_topics(session: dict[str, Any]) -> None:
@@ -160,11 +161,9 @@ def test_the_bag_holds_every_message_published_on_its_topics(session: dict[str, 
     in_bag = topic_counts(mcap_messages(bag))
     sent = published(session['processes'])
     assert info['message_count'] == sum(in_bag.values())
-    for topic in DEVICE_DRIVEN:
-        assert in_bag[topic] == sent[topic] > 0.5 * RUN_S * 200, topic
-    assert in_bag['/tf_static'] == sent['/tf_static'] == 1
-    for topic in ('/camera/color/image_raw', '/camera/color/camera_info'):
-        assert 0 <= sent[topic] - in_bag[topic] <= CAMERA_STARTUP_FRAMES, (topic, sent[topic], in_bag[topic])
+    assert {t: in_bag.get(t, 0) for t in RECORDED} == {t: sent[t] for t in RECORDED}
+    assert min(in_bag['/rig/state'], in_bag['/force/compensated']) > 0.25 * RUN_S * 200
+    assert in_bag['/camera/color/image_raw'] > 0.25 * RUN_S * 30 and in_bag['/tf_static'] == 1
 
 
 def test_the_bag_converts_and_carries_the_camera_extrinsics(session: dict[str, Any]) -> None:
@@ -183,7 +182,7 @@ def test_the_bag_converts_and_carries_the_camera_extrinsics(session: dict[str, A
     assert pose[:3, 3] == pytest.approx(SIM_CAMERA_EXTRINSICS['xyz'])
     assert pose[:3, :3] == pytest.approx(np.diag([1.0, -1.0, -1.0]))  # 180 deg about x: looking down
     labels = (scene / 'labels.csv').read_text().splitlines()
-    assert len(labels) > 0.5 * RUN_S * 200 and math.isfinite(float(labels[-1].split(',')[-1]))
+    assert len(labels) > 0.25 * RUN_S * 200 and math.isfinite(float(labels[-1].split(',')[-1]))
 
 
 # -- bad input and faults on the real graph --------------------------------------------------

@@ -33,7 +33,7 @@ class FtSensorNodeConfig(DeviceNodeConfig):
     sensor: FtSensorConfig = field(default_factory=FtSensorConfig)
     topic: str = topics.FT_RAW
     frame_id: str = 'ft_sensor'
-    poll_period_s: float = 0.002
+    poll_period_s: float = 0.005
 
 
 class FtSensor(Node):
