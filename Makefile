@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 EXTRAS ?= learning,devices,dev
 RCLPY_TYPES_VENV ?= .venv-rclpy-types
 
-.PHONY: setup demo test ros-env typecheck-rclpy check-rclpy-live lint benchmarks clean
+.PHONY: setup demo test ros-env typecheck-rclpy check-rclpy-live check-jazzy-pins lint benchmarks clean
 
 setup: $(VENV)/.installed
 
@@ -65,6 +65,24 @@ $(RCLPY_TYPES_VENV)/.installed: constraints.txt
 check-rclpy-live: ros-env
 	$(PY) tests/rclpy_live/check_rclpy_host.py
 
+# The pins of a Ubuntu 24.04 rig PC with apt ROS 2 Jazzy (Python 3.12, Ubuntu's numpy 1.26.4,
+# which apt's rclpy and message modules are built against): constraints-jazzy.txt in its own
+# environment, then the whole suite there (the ros_graph tests skip: no rclpy in it). Not part of
+# `make test`: torch for Python 3.12 is a download of several GB.
+JAZZY_VENV ?= .venv-jazzy
+JAZZY_PYTHON ?= $(shell for p in python3.12 $$HOME/.pyenv/versions/3.12.*/bin/python3.12; do \
+  $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
+check-jazzy-pins: $(JAZZY_VENV)/.installed
+	$(JAZZY_VENV)/bin/python -c 'import numpy, sys; print("numpy", numpy.__version__); sys.exit(numpy.__version__ != "1.26.4")'
+	$(JAZZY_VENV)/bin/python -m pytest -q -p no:cacheprovider -n 2 tests
+
+$(JAZZY_VENV)/.installed: setup.py constraints-jazzy.txt
+	@test -n "$(JAZZY_PYTHON)" || { echo 'check-jazzy-pins: needs Python 3.12 (python3.12, or pyenv 3.12.x)' >&2; exit 1; }
+	$(JAZZY_PYTHON) -m venv $(JAZZY_VENV)
+	$(JAZZY_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(JAZZY_VENV)/bin/python -m pip install --quiet -c constraints-jazzy.txt -e '.[$(EXTRAS)]'
+	touch $@
+
 lint: setup
 	$(VENV)/bin/ruff check dafoes_ros tests benchmarks
 
@@ -72,4 +90,4 @@ benchmarks: setup
 	$(PY) benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) $(RCLPY_TYPES_VENV) build install log
+	rm -rf $(VENV) $(RCLPY_TYPES_VENV) $(JAZZY_VENV) build install log

@@ -45,7 +45,7 @@ setup(
         'opencv-python-headless>=4.9',
         'fpng==0.1.0',
         'tqdm>=4.66',
-        'pin==4.1.0',
+        'pin>=2.7',  # 4.1.0 in constraints.txt; 2.7 where numpy 1.26 must stay (constraints-jazzy.txt)
     ],
     extras_require={
         'learning': [

@@ -107,7 +107,11 @@ class GraphProbe(Node):
 
 
 if __name__ == '__main__':
-    from dafoes_ros.nodes.host.rclpy_host import run_node
+    import os
+
+    from dafoes_ros.nodes.host.rclpy_host import request_realtime, run_node
+
+    print(request_realtime(int(os.environ.get('DAFOES_PROBE_PRIORITY', '0'))), flush=True)
 
     ros = sys.argv.index('--ros-args') if '--ros-args' in sys.argv else len(sys.argv)
     sys.exit(run_node(GraphProbe, [sys.argv[0], *sys.argv[ros:]]))

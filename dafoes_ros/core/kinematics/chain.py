@@ -95,7 +95,9 @@ class RobotModel:
                 np.array([spec.upper]),
             )
         for frame_name, placement in {**(frames or {}), TOOL_FRAME: tool}.items():
-            model.addFrame(pin.Frame(frame_name, parent, placement, pin.FrameType.OP_FRAME))
+            # The five-argument form (parent frame 0) exists in Pinocchio 2.7 (apt Jazzy's numpy 1.x
+            # pins) and 3.x/4.x alike.
+            model.addFrame(pin.Frame(frame_name, parent, 0, placement, pin.FrameType.OP_FRAME))
         self._init(model, tuple(joints))
 
     def _init(self, model: pin.Model, joints: tuple[JointSpec, ...]) -> None:

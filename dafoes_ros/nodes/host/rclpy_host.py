@@ -50,6 +50,9 @@ WAKE_S = 0.1
 #: Longest wait for a ``/diagnostics`` subscriber before a node's fatal error is published, seconds.
 FATAL_MATCH_S = 2.0
 
+#: Longest time a Python thread holds the GIL while another waits for it, seconds.
+SWITCH_INTERVAL_S = 0.0005
+
 #: Executors :func:`run_nodes` can use, and the default.
 EXECUTORS = ('events', 'single')
 DEFAULT_EXECUTOR = 'events'
@@ -192,6 +195,7 @@ class RclpyContext:
         self.shutdown_callbacks: list[Callable[[], None]] = []
         self.publishers: list[_RclpyPublisher] = []
         self._bus = bus
+        self._system_time = not node.get_parameter('use_sim_time').value
 
     @property
     def name(self) -> str:
@@ -243,6 +247,13 @@ class RclpyContext:
         return self.node.create_timer(period_s, callback)
 
     def now_ns(self) -> int:
+        """The node's ROS time: the system clock, unless ``use_sim_time`` makes it ``/clock``'s.
+
+        Without simulated time, rclpy's ROS clock reads the system clock; reading it directly
+        spares a ``Time`` object per call (called several times per message).
+        """
+        if self._system_time:
+            return time.time_ns()
         return int(self.node.get_clock().now().nanoseconds)
 
     def msg(self, msg_type: str, **fields: Any) -> Any:
@@ -337,6 +348,10 @@ def run_nodes(
     """
     args = list(sys.argv if argv is None else argv)
     scheduling = request_realtime(realtime_priority)
+    # Device clients and simulated peers answer from their own threads; a thread waiting for the
+    # GIL waits up to the switch interval (5 ms by default, a whole servo period) before it may
+    # take it from the executor thread.
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     # rclpy's own SIGINT handler shuts the context down at once, so shutdown callbacks could
     # no longer publish (a final stop command, say). Ctrl-C and SIGTERM (``ros2 launch``
     # escalates to it) only ask the spin loop to stop: the callback running when the signal
