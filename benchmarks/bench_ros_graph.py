@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shutil
 import sys
 import tempfile
 import time
@@ -100,10 +101,10 @@ def tracking(commands: list[tuple[int, list[float]]], measured: list[tuple[int, 
 
 def tracking_ratio(rig: list[list[float]]) -> float:
     """Extent of the measured tip over ``SCALE`` x the stylus' extent (largest axis each), from RigState."""
-    if not rig:
+    stylus = float(np.ptp(np.array(rig)[:, 3:], axis=0).max()) if rig else 0.0
+    if stylus == 0.0:
         return float('nan')
-    values = np.array(rig)
-    return float(np.ptp(values[:, :3], axis=0).max() / (SCALE * np.ptp(values[:, 3:], axis=0).max()))
+    return float(np.ptp(np.array(rig)[:, :3], axis=0).max() / (SCALE * stylus))
 
 
 class _Recorder(Node):
@@ -184,11 +185,12 @@ def _files(names: tuple[str, ...], overlay: Path) -> list[Path]:
     return [*own, ROOT / 'config' / 'sim.yaml', overlay]
 
 
-def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path) -> dict[str, Any]:
-    """Run the whole graph in ``layout`` for ``seconds``; its figures."""
+def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path, bags: Path) -> dict[str, Any]:
+    """Run the whole graph in ``layout`` for ``seconds``, recording into ``bags``; its figures."""
     work.mkdir(parents=True)
     before = {'touch_x_bridge': {'poll_rate_hz': 1000.0, 'publish_all': True}} if layout == 'before' else {}
-    overlay = sim_overlay(work, checkpoint, **before)
+    into = {'recorder': {'output_dir': str(bags / layout)}}
+    overlay = sim_overlay(work, checkpoint, **before, **into)
     executor = ['--executor', 'single'] if layout == 'before' else []
     with Graph(work) as graph:
         probe = graph.start(
@@ -281,6 +283,8 @@ def report(result: dict[str, Any], reference: dict[str, float]) -> None:
         f'  tracking error median {r["tracking_median_mm"]:.3f} mm, p99 {r["tracking_p99_mm"]:.3f} mm '
         f'({ratio:.2f}x the in-process loop); tracking ratio {r["tracking_ratio"]:.3f}'
     )
+    if not r['tracking_ratio'] > 0.5:
+        print('  WARNING: the arm did not follow the stylus: this run measured no teleoperation')
     cpu = ', '.join(f'{k} {v:.3f}' for k, v in sorted(r['cpu_cores'].items(), key=lambda kv: -kv[1]))
     print(
         f'  CPU (cores): graph {r["graph_cpu_cores"]:.3f} '
@@ -308,6 +312,7 @@ def main() -> int:
         choices=['before', 'separate', 'composed'],
     )
     parser.add_argument('--json', type=Path, help='also write the figures here')
+    parser.add_argument('--bag-dir', type=Path, help='recorder output (default: a temporary folder)')
     args = parser.parse_args()
     reason = missing_environment()
     if reason is not None:
@@ -326,7 +331,9 @@ def main() -> int:
         checkpoint = write_checkpoint(Path(tmp), 'fc')
         for layout in args.layouts:
             seconds = args.duration if layout == 'composed' else args.baseline_duration
-            results.append(run_layout(layout, seconds, Path(tmp) / layout, checkpoint))
+            bags = args.bag_dir or Path(tmp) / 'bags'
+            results.append(run_layout(layout, seconds, Path(tmp) / layout, checkpoint, bags))
+            shutil.rmtree(bags / layout, ignore_errors=True)  # 28 MB/s of camera frames
             report(results[-1], reference)
     if args.json:
         args.json.write_text(json.dumps({'reference': reference, 'layouts': results}, indent=1))

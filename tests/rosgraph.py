@@ -223,8 +223,8 @@ def sim_overlay(workdir: Path, checkpoint: Path | None, **sections: dict[str, ob
     """The test's parameters over config/sim.yaml: private ports and pty, bag folder, checkpoint.
 
     Private ports and a private forceps link let the graph run beside another one; the camera
-    gets :data:`SIM_CAMERA_EXTRINSICS` (published on ``/tf_static``). ``sections`` add or
-    replace node sections.
+    gets :data:`SIM_CAMERA_EXTRINSICS` (published on ``/tf_static``). ``sections`` add node
+    sections, or parameters to one (merged with the above at the top level of the section).
     """
     elfin, ft, haptic = free_port(), free_port(), free_port()
     link = str(workdir / 'forceps_pty')
@@ -242,7 +242,8 @@ def sim_overlay(workdir: Path, checkpoint: Path | None, **sections: dict[str, ob
     }
     if checkpoint is not None:
         overlay['force_estimator'] = {'checkpoint': str(checkpoint), 'device': 'cpu'}
-    overlay.update(sections)
+    for node, params in sections.items():
+        overlay[node] = {**overlay.get(node, {}), **params}
     return write_overlay(workdir / 'overlay.yaml', overlay)
 
 
