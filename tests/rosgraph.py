@@ -54,7 +54,7 @@ def ros_environment(domain_id: int) -> dict[str, str]:
         ROS_DOMAIN_ID=str(domain_id),
         ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
         RCUTILS_COLORIZED_OUTPUT='0',
-        RCUTILS_CONSOLE_OUTPUT_FORMAT='[{severity}] [{name}]: {message}',
+        RCUTILS_CONSOLE_OUTPUT_FORMAT='[{severity}] [{time}] [{name}]: {message}',
         PYTHONUNBUFFERED='1',
         PATH=f'{Path(sys.executable).parent}:{env.get("PATH", "")}',
     )
