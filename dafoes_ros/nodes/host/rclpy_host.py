@@ -28,6 +28,7 @@ from typing import Any, TypeVar
 import rclpy
 import rclpy.node
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
@@ -49,6 +50,9 @@ WAKE_S = 0.1
 
 #: Longest wait for a ``/diagnostics`` subscriber before a node's fatal error is published, seconds.
 FATAL_MATCH_S = 2.0
+
+#: Longest wait at shutdown for subscribers to acknowledge the last messages, seconds.
+FLUSH_S = 1.0
 
 #: Longest time a Python thread holds the GIL while another waits for it, seconds.
 SWITCH_INTERVAL_S = 0.0005
@@ -145,6 +149,10 @@ class _RclpyPublisher:
                 return
         self._pub.publish(serialize(msg, self.msg_type))
         self.count += 1
+
+    def flush(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for every subscriber to acknowledge what was sent (reliable QoS)."""
+        return bool(self._pub.wait_for_all_acked(Duration(nanoseconds=max(0, int(timeout_s * 1e9)))))
 
 
 def _from_ros(value: Any, default: ParamValue) -> Any:
@@ -278,6 +286,12 @@ class RclpyContext:
         self._run_posted()
         for callback in self.shutdown_callbacks:
             callback()
+        # What was published reaches its subscribers before the publishers go: a large message
+        # (a camera frame) still in flight would otherwise be lost with the last ones.
+        deadline = time.monotonic() + FLUSH_S
+        unacked = [p.topic for p in self.publishers if not p.flush(deadline - time.monotonic())]
+        if unacked:
+            self._logger.warning('not acknowledged by every subscriber at shutdown: %s', ', '.join(unacked))
         counts = ' '.join(f'{p.topic}={p.count}' for p in self.publishers)
         self._logger.info('published: %s', counts or '(no publishers)')
 
