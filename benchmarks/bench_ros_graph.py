@@ -51,6 +51,7 @@ from dafoes_ros.msgs import stamp_to_ns  # noqa: E402
 from dafoes_ros.nodes import topics  # noqa: E402
 from dafoes_ros.nodes.host.inprocess import InProcessHost  # noqa: E402
 from dafoes_ros.nodes.host.interface import Node, NodeContext  # noqa: E402
+from dafoes_ros.nodes.host.params import load_yaml_overrides  # noqa: E402
 from dafoes_ros.nodes.teleop_graph import simulated_teleop  # noqa: E402
 from tests.rosgraph import (  # noqa: E402
     PEER_NODES,
@@ -82,6 +83,10 @@ PROBED = (
     '/diagnostics',
 )
 RT_PRIORITY = 50
+IMAGE_TOPIC = '/camera/color/image_raw'
+#: config/recorder.yaml's topics and types.
+_RECORDER = load_yaml_overrides(ROOT / 'config' / 'recorder.yaml', 'recorder')
+RECORDER_TOPICS, RECORDER_TYPES = _RECORDER['topics'], _RECORDER['types']
 
 
 def tracking(commands: list[tuple[int, list[float]]], measured: list[tuple[int, list[float]]]) -> np.ndarray:
@@ -185,11 +190,16 @@ def _files(names: tuple[str, ...], overlay: Path) -> list[Path]:
     return [*own, ROOT / 'config' / 'sim.yaml', overlay]
 
 
-def run_layout(layout: str, seconds: float, work: Path, checkpoint: Path, bags: Path) -> dict[str, Any]:
+def run_layout(
+    layout: str, seconds: float, work: Path, checkpoint: Path, bags: Path, *, images: bool = True
+) -> dict[str, Any]:
     """Run the whole graph in ``layout`` for ``seconds``, recording into ``bags``; its figures."""
     work.mkdir(parents=True)
     before = {'touch_x_bridge': {'poll_rate_hz': 1000.0, 'publish_all': True}} if layout == 'before' else {}
-    into = {'recorder': {'output_dir': str(bags / layout)}}
+    into: dict[str, dict[str, object]] = {'recorder': {'output_dir': str(bags / layout)}}
+    if not images:  # the recorder's default topics but the raw frames (28 MB/s)
+        kept = [(t, m) for t, m in zip(RECORDER_TOPICS, RECORDER_TYPES, strict=True) if t != IMAGE_TOPIC]
+        into['recorder'] |= {'topics': [t for t, _ in kept], 'types': [m for _, m in kept]}
     overlay = sim_overlay(work, checkpoint, **before, **into)
     executor = ['--executor', 'single'] if layout == 'before' else []
     with Graph(work) as graph:
@@ -312,6 +322,7 @@ def main() -> int:
         choices=['before', 'separate', 'composed'],
     )
     parser.add_argument('--json', type=Path, help='also write the figures here')
+    parser.add_argument('--no-images', action='store_true', help='the recorder leaves out the raw frames')
     parser.add_argument('--bag-dir', type=Path, help='recorder output (default: a temporary folder)')
     args = parser.parse_args()
     reason = missing_environment()
@@ -332,7 +343,9 @@ def main() -> int:
         for layout in args.layouts:
             seconds = args.duration if layout == 'composed' else args.baseline_duration
             bags = args.bag_dir or Path(tmp) / 'bags'
-            results.append(run_layout(layout, seconds, Path(tmp) / layout, checkpoint, bags))
+            results.append(
+                run_layout(layout, seconds, Path(tmp) / layout, checkpoint, bags, images=not args.no_images)
+            )
             shutil.rmtree(bags / layout, ignore_errors=True)  # 28 MB/s of camera frames
             report(results[-1], reference)
     if args.json:
