@@ -86,7 +86,7 @@ $(JAZZY_VENV)/.installed: setup.py constraints-jazzy.txt
 lint: setup
 	$(VENV)/bin/ruff check dafoes_ros tests benchmarks
 
-benchmarks: setup
+benchmarks: setup ros-env
 	$(PY) benchmarks/run_all.py
 
 clean:
