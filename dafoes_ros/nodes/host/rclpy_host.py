@@ -14,6 +14,7 @@ Only ``dafoes_ros.nodes.host.entry`` imports this module, and only when a node r
 from __future__ import annotations
 
 import array
+import contextlib
 import gc
 import importlib
 import logging
@@ -131,6 +132,7 @@ class _RclpyPublisher:
         self.topic = topic
         self.msg_type = msg_type
         self._pub = node.create_publisher(message_class(msg_type), topic, qos_profile(depth, latched))
+        warm_up(msg_type)
         self._resolved = self._pub.topic_name
         self._latched = latched
         self._bus = bus
@@ -153,6 +155,15 @@ class _RclpyPublisher:
     def flush(self, timeout_s: float) -> bool:
         """Wait up to ``timeout_s`` for every subscriber to acknowledge what was sent (reliable QoS)."""
         return bool(self._pub.wait_for_all_acked(Duration(nanoseconds=max(0, int(timeout_s * 1e9)))))
+
+
+def warm_up(msg_type: str) -> None:
+    """Build, serialize and deserialize one ``msg_type`` message now.
+
+    rosbags generates a type's code on its first use (about 0.1 s): done while the node is
+    built, not in the first callback of a running loop.
+    """
+    deserialize(serialize(new_message(msg_type), msg_type), msg_type)
 
 
 def _from_ros(value: Any, default: ParamValue) -> Any:
@@ -240,6 +251,7 @@ class RclpyContext:
         latched: bool = False,
     ) -> None:
         check_depth(self.name, topic, depth)
+        warm_up(msg_type)
 
         def on_raw(data: bytes) -> None:
             callback(data if raw else deserialize(data, msg_type))
@@ -328,16 +340,22 @@ def run_node(node_cls: type[Node], argv: Sequence[str] | None = None) -> int:
 
 
 def request_realtime(priority: int) -> str:
-    """Ask the OS for ``SCHED_FIFO`` at ``priority`` for this process; return what happened, for the log.
+    """Ask the OS for ``SCHED_FIFO`` at ``priority`` for every thread of this process; say what happened.
 
-    Called before ``rclpy.init`` so the middleware's threads, created later, inherit it. The
-    OS may refuse (no ``CAP_SYS_NICE``, ``ulimit -r`` too low): the process then runs with
-    normal scheduling and says so. 0 asks for nothing.
+    Called once the nodes are built, so start-up work (imports, models, first connections)
+    does not compete with real-time processes already running; the threads the middleware
+    and the executor started meanwhile are raised with the main thread, and threads started
+    later inherit it. The OS may refuse (no ``CAP_SYS_NICE``, ``ulimit -r`` too low): the
+    process then runs with normal scheduling and says so. 0 asks for nothing.
     """
     if priority <= 0:
         return ''
+    param = os.sched_param(priority)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(0, os.SCHED_FIFO, param)
+        for task in os.listdir('/proc/self/task'):
+            with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+                os.sched_setscheduler(int(task), os.SCHED_FIFO, param)
     except (PermissionError, OSError) as exc:
         return f'real-time priority {priority} refused by the OS ({exc}); normal scheduling'
     return f'real-time scheduling: SCHED_FIFO priority {priority}'
@@ -357,11 +375,10 @@ def run_nodes(
     ``<name>:`` section. The nodes' code is the same as when each runs alone. Shutdown runs
     each node's shutdown callbacks in the reverse order of construction; a
     :class:`~dafoes_ros.errors.DafoesError` in any node stops all of them with
-    :data:`EXIT_ERROR`. ``realtime_priority`` > 0 asks for ``SCHED_FIFO`` (see
-    :func:`request_realtime`).
+    :data:`EXIT_ERROR`. ``realtime_priority`` > 0 asks for ``SCHED_FIFO`` once the nodes are
+    built (see :func:`request_realtime`).
     """
     args = list(sys.argv if argv is None else argv)
-    scheduling = request_realtime(realtime_priority)
     # Device clients and simulated peers answer from their own threads; a thread waiting for the
     # GIL waits up to the switch interval (5 ms by default, a whole servo period) before it may
     # take it from the executor thread.
@@ -386,13 +403,18 @@ def run_nodes(
             ros_nodes.append(ros_node)
             ctx = RclpyContext(ros_node, source, spinner, bus)
             contexts.append(ctx)
-            if scheduling and len(contexts) == 1:
-                ctx.logger.log(logging.WARNING if 'refused' in scheduling else logging.INFO, '%s', scheduling)
             node_cls(ctx)
             spinner.add_node(ros_node)
+            # Also the node's first /rosout message, which costs ~10 ms: not in the running loop.
+            ctx.logger.info('%s ready', ctx.name)
         # What start-up allocated (modules, models, robot models) lives as long as the process:
         # out of the collector's sight, a full collection walks only what the loop allocates.
         gc.freeze()
+        scheduling = request_realtime(realtime_priority)
+        if scheduling:
+            contexts[0].logger.log(
+                logging.WARNING if 'refused' in scheduling else logging.INFO, '%s', scheduling
+            )
         while rclpy.ok() and not stop.requested:
             spinner.spin_once(timeout_sec=WAKE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
