@@ -57,11 +57,10 @@ from tests.rosgraph import (  # noqa: E402
     PEER_NODES,
     RIG_NODES,
     Graph,
-    Process,
     cpu_seconds,
     missing_environment,
-    node_params,
     sim_overlay,
+    start_group,
     wait_for,
 )
 
@@ -156,40 +155,6 @@ def in_process_reference(seconds: float) -> dict[str, float]:
     }
 
 
-def start_layout(graph: Graph, layout: str, overlay: Path) -> dict[str, list[Process]]:
-    """Start the rig and peers of ``layout``; the groups of processes by role."""
-    if layout == 'composed':
-        rig = [
-            graph.start(
-                'rig',
-                'compose',
-                *RIG_NODES,
-                '--realtime-priority',
-                str(RT_PRIORITY),
-                params=_files(RIG_NODES, overlay),
-            )
-        ]
-        return {'rig': rig}
-    executor = ['--executor', 'single'] if layout == 'before' else []
-    return {
-        'rig': [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in RIG_NODES]
-    }
-
-
-def start_peers(graph: Graph, layout: str, overlay: Path) -> list[Process]:
-    """The simulated devices: one process (``composed``) or one each."""
-    if layout == 'composed':
-        priority = ['--realtime-priority', str(RT_PRIORITY)]
-        return [graph.start('peers', 'compose', *PEER_NODES, *priority, params=_files(PEER_NODES, overlay))]
-    executor = ['--executor', 'single'] if layout == 'before' else []
-    return [graph.start(n, 'compose', n, *executor, params=node_params(n, overlay)) for n in PEER_NODES]
-
-
-def _files(names: tuple[str, ...], overlay: Path) -> list[Path]:
-    own = [ROOT / 'config' / f'{n}.yaml' for n in names]
-    return [*own, ROOT / 'config' / 'sim.yaml', overlay]
-
-
 def run_layout(
     layout: str, seconds: float, work: Path, checkpoint: Path, bags: Path, *, images: bool = True
 ) -> dict[str, Any]:
@@ -201,26 +166,25 @@ def run_layout(
         kept = [(t, m) for t, m in zip(RECORDER_TOPICS, RECORDER_TYPES, strict=True) if t != IMAGE_TOPIC]
         into['recorder'] |= {'topics': [t for t, _ in kept], 'types': [m for _, m in kept]}
     overlay = sim_overlay(work, checkpoint, **before, **into)
-    executor = ['--executor', 'single'] if layout == 'before' else []
+    group = 'composed' if layout == 'composed' else 'separate'
+    executor = 'single' if layout == 'before' else None
+    priority = RT_PRIORITY if layout == 'composed' else 0
     with Graph(work) as graph:
         probe = graph.start(
             'probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'), *PROBED
         )
-        recorder = graph.start(
-            'recorder', 'compose', 'recorder', *executor, params=node_params('recorder', overlay)
+        (recorder, estimator) = start_group(
+            graph, 'apps', ('recorder', 'force_estimator'), 'separate', overlay, executor=executor
         )
-        estimator = graph.start(
-            'force_estimator',
-            'compose',
-            'force_estimator',
-            *executor,
-            params=node_params('force_estimator', overlay),
+        rig = start_group(
+            graph, 'rig', RIG_NODES, group, overlay, realtime_priority=priority, executor=executor
         )
-        groups = start_layout(graph, layout, overlay)
         wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 120)
         time.sleep(1.0)
-        camera = graph.start('camera', 'compose', 'camera', *executor, params=node_params('camera', overlay))
-        peers = start_peers(graph, layout, overlay)
+        (camera,) = start_group(graph, 'camera', ('camera',), 'separate', overlay, executor=executor)
+        peers = start_group(
+            graph, 'peers', PEER_NODES, group, overlay, realtime_priority=priority, executor=executor
+        )
         time.sleep(5.0)  # connections up, arm settled
         measured = [p for p in graph.processes]
         cpu0, t0 = {p.name: cpu_seconds(p) for p in measured}, time.monotonic()
@@ -230,7 +194,7 @@ def run_layout(
         for p in [*peers, camera]:
             graph.stop(p)
         time.sleep(0.5)
-        for p in [*groups['rig'], estimator, recorder, probe]:
+        for p in [*rig, estimator, recorder, probe]:
             graph.stop(p)
     data = json.loads((work / 'probe.json').read_text())
     window_ns = int(seconds * 1e9)

@@ -194,11 +194,13 @@ def start_group(
     overlay: Path | None,
     *,
     realtime_priority: int = 0,
+    executor: str | None = None,
 ) -> list[Process]:
     """Start ``names`` as one ``compose`` process (``composed``) or one process each (``separate``).
 
     ``realtime_priority`` > 0: the composed process asks for ``SCHED_FIFO`` (as the launch's
-    ``realtime_priority`` argument does).
+    ``realtime_priority`` argument does). ``executor`` (``single``/``events``): each separate
+    node runs through ``compose`` with that executor instead of its own executable.
     """
     if layout == 'composed' and len(names) > 1:
         # Every node's own file first, then what overrides them all: the sim file, the overlay.
@@ -206,6 +208,11 @@ def start_group(
         params = own + [p for p in node_params(names[0], overlay) if p.name != f'{names[0]}.yaml']
         priority = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
         return [graph.start(label, 'compose', *names, *priority, params=params)]
+    if executor is not None:
+        return [
+            graph.start(n, 'compose', n, '--executor', executor, params=node_params(n, overlay))
+            for n in names
+        ]
     return [graph.start(n, n, params=node_params(n, overlay)) for n in names]
 
 
