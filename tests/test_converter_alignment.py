@@ -11,7 +11,7 @@ from dafoes_ros.core.alignment import (
     clean_stream,
     count_out_of_order,
     interpolate_at,
-    previous_indices,
+    next_indices,
 )
 
 MS = 1_000_000
@@ -79,12 +79,12 @@ def test_interpolate_recovers_linear_signal(ref: list[int], query: list[int]) ->
     st.lists(st.integers(-(10**5), 11 * 10**5), min_size=1, max_size=30),
     st.integers(0, 10**5),
 )
-def test_previous_matches_brute_force(ref: list[int], query: list[int], tol: int) -> None:
+def test_next_matches_brute_force(ref: list[int], query: list[int], tol: int) -> None:
     stamps = np.sort(np.asarray(ref, dtype=np.int64))
-    got = previous_indices(query, stamps, tol)
+    got = next_indices(query, stamps, tol)
     for q, idx in zip(query, got, strict=True):
-        before = np.flatnonzero((stamps <= q) & (q - stamps <= tol))
-        assert idx == (before[-1] if before.size else -1)
+        after = np.flatnonzero((stamps >= q) & (stamps - q <= tol))
+        assert idx == (after[0] if after.size else -1)
 
 
 def test_classify_unmatched() -> None:

@@ -102,10 +102,11 @@ def test_independent_mcap_file_converts(tmp_path: Path) -> None:
     for row in rows:
         t = seconds(int(row['timestamp_ns']))
         assert float(row['robot_px']) == pytest.approx(t) and float(row['fy']) == pytest.approx(2 * t)
-    # force starts 2 ms after the state, so the first row (and the frame at T0) has no label
+    # force starts 2 ms after the state, so the first row has no label; the frame at T0 takes
+    # the next row (5 ms after it)
     assert result.report['states']['without_force']['leading'] == 1
-    assert result.report['frames']['without_state'] == {'leading': 1, 'trailing': 0, 'interior': 0}
-    assert result.report['frames']['written'] == 14
+    assert result.report['frames']['without_state'] == {'leading': 0, 'trailing': 0, 'interior': 0}
+    assert result.report['frames']['written'] == 15
 
 
 def test_differing_embedded_definition_decodes_with_a_warning(tmp_path: Path) -> None:

@@ -49,16 +49,17 @@ def test_jittered_and_dropped_frames_align_by_stamp(tmp_path: Path) -> None:
     dropped = {5, 6, 20, 41}
     frames = [t for i, t in enumerate(frames) if i not in dropped]
     states = periodic(200, 2.0, jitter_ns=300_000, seed=2)
-    del states[100:103]  # a short state hole (15 ms): frames near it still find a row
+    hole = (frames[14] - 3 * MS, frames[14] + 12 * MS)  # a short state hole (15 ms) over frame 14:
+    states = [t for t in states if not hole[0] < t < hole[1]]  # frames near it still find a row
     result = convert(tmp_path, session(2.0, frame_stamps=frames, state_stamps=states))
     scene = result.scene_dir
     labels = read_csv(scene / 'labels.csv')
     index = read_csv(scene / 'frames.csv')
     assert list(labels[0]) == list(LABEL_COLUMNS)
     row_stamps = np.array([int(r['timestamp_ns']) for r in labels])
-    # a frame is kept exactly when a labelled row lies at or up to 10 ms before it: all but
+    # a frame is kept exactly when a labelled row lies at or up to 10 ms after it: all but
     # those in the state hole, although the count ratio is nowhere near 200/30
-    expected = [t for t in frames if np.any((row_stamps <= t) & (t - row_stamps <= 10 * MS))]
+    expected = [t for t in frames if np.any((row_stamps >= t) & (row_stamps - t <= 10 * MS))]
     assert 0 < len(frames) - len(expected) <= 2
     assert [int(e['timestamp_ns']) for e in index] == expected
     assert result.report['frames']['without_state']['interior'] == len(frames) - len(expected)

@@ -132,7 +132,7 @@ def test_projected_tool_tip_lands_on_the_tool_in_the_transformed_image(tmp_path:
     camera = SyntheticCamera(width=160, height=120, focal=150.0)
     clip = read_dafoes_scene(write_dafoes_scene(tmp_path / 's', 2, camera=camera, width=160, height=120), 's')
     cached = cache_clip(clip, VisualConfig(size=120), tmp_path / 'cache')
-    k_out = cached.window.intrinsics(clip.camera_k)
+    k_out = cached.windows[1].intrinsics(clip.camera_k)
     image = np.array(cached.array[1])
     tip = project_point(k_out, clip.t_base_camera, clip.states[1, POSITION])
     assert np.linalg.norm(_dot_centroid(image) - tip) < 0.3

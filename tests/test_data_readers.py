@@ -23,7 +23,7 @@ from dafoes_ros.learning.data.synthetic import (
 from dafoes_ros.learning.data.visual import VisualConfig
 
 
-def test_converted_scene_pairs_each_frame_with_latest_row(tmp_path: Path) -> None:
+def test_converted_scene_pairs_each_frame_with_the_first_row_after_it(tmp_path: Path) -> None:
     scene = write_dafoes_scene(
         tmp_path / 'E_S_C_1', 10, camera=SyntheticCamera(), metadata={'material': 'E', 'structure': 'S'}
     )
@@ -31,9 +31,12 @@ def test_converted_scene_pairs_each_frame_with_latest_row(tmp_path: Path) -> Non
     assert len(clip) == 10 and clip.states.shape == (10, 54)
     labels = np.loadtxt(scene / 'labels.csv', delimiter=',', skiprows=1)
     frames = np.loadtxt(scene / 'frames.csv', delimiter=',', skiprows=1, usecols=(0, 1))
-    rows = np.searchsorted(labels[:, 0], frames[:, 1], side='right') - 1
+    rows = np.searchsorted(labels[:, 0], frames[:, 1], side='left')
+    assert np.all(labels[rows, 0] >= frames[:, 1]) and np.all(labels[rows - 1, 0] < frames[:, 1])
     np.testing.assert_allclose(clip.states[:, POSITION], labels[rows, 1:4])
     np.testing.assert_allclose(clip.forces, labels[rows, 27:30])
+    before = np.searchsorted(labels[:, 0], frames[:, 1], side='right') - 1  # the zoom: the past only
+    np.testing.assert_allclose(clip.tool_positions, labels[before, 1:4])
     assert clip.metadata == {'material': 'E', 'structure': 'S'}
     assert clip.camera_k is not None and clip.t_base_camera is not None
     assert clip.frames[3].name == 'frame_000003.png'

@@ -10,7 +10,7 @@ import torch
 
 from dafoes_ros.learning.data import VisualConfig, preprocess_image, project_point, read_dafoes_scene
 from dafoes_ros.learning.data import cache as cache_module
-from dafoes_ros.learning.data.cache import cache_clip, decode_rgb, tool_tip_center
+from dafoes_ros.learning.data.cache import cache_clip, decode_rgb, tool_tip_centers
 from dafoes_ros.learning.data.synthetic import SyntheticCamera, write_dafoes_scene
 from dafoes_ros.learning.data.visual import (
     IMAGENET_MEAN,
@@ -95,7 +95,8 @@ def test_cache_decodes_once_and_keys_on_config(tmp_path: Path, monkeypatch: pyte
     assert len(calls) == 6
     np.testing.assert_array_equal(first.array, again.array)
     assert first.array.shape == (6, 24, 24, 3) and first.array.dtype == np.uint8
-    center = tool_tip_center(clip, 48, 64)
+    centers = tool_tip_centers(clip, config)
+    center = None if centers is None else tuple(centers[2])
     expected = preprocess_image(decode_rgb(clip.frames[2]), config, center)
     got = to_tensor(np.array(again.array[2]), config)
     torch.testing.assert_close(got, expected)
@@ -107,10 +108,14 @@ def test_zoom_centres_on_projected_tool_tip(tmp_path: Path) -> None:
     camera = SyntheticCamera(width=160, height=120, focal=150.0)
     scene = write_dafoes_scene(tmp_path / 's', 3, camera=camera, width=160, height=120)
     clip = read_dafoes_scene(scene, 's')
-    center = tool_tip_center(clip, 120, 160)
-    assert center is not None
-    uv = project_point(clip.camera_k, clip.t_base_camera, clip.states[:, 6:9])
-    np.testing.assert_allclose(center, np.median(uv, axis=0))
-    w = crop_window(120, 160, VisualConfig(zoom=2.0), center)
-    assert w.side == 60
-    assert abs(w.x0 + 30 - center[0]) <= 1 and abs(w.y0 + 30 - center[1]) <= 1
+    config = VisualConfig(zoom=2.0)
+    centers = tool_tip_centers(clip, config)
+    assert centers is not None and centers.shape == (len(clip), 2)
+    uv = project_point(clip.camera_k, clip.t_base_camera, clip.tool_positions)
+    np.testing.assert_allclose(centers, uv)
+    assert tool_tip_centers(clip, VisualConfig(zoom=2.0, zoom_center='image')) is None
+    cached = cache_clip(clip, config, tmp_path / 'cache')
+    for i, center in enumerate(centers):
+        w = crop_window(120, 160, config, tuple(center))
+        assert cached.windows[i] == w and w.side == 60
+        assert abs(w.x0 + 30 - center[0]) <= 1 and abs(w.y0 + 30 - center[1]) <= 1

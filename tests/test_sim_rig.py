@@ -15,13 +15,13 @@ from scipy.spatial.transform import Rotation
 from dafoes_ros.cli import sim as sim_cli
 from dafoes_ros.formats.scene import FRAMES_DIR, LABELS_FILE, STATE_COLUMNS
 from dafoes_ros.learning.data.augment import AugmentConfig
-from dafoes_ros.learning.data.cache import decode_rgb, tool_tip_center
+from dafoes_ros.learning.data.cache import decode_rgb, tool_tip_centers
 from dafoes_ros.learning.data.dataset import ForceDataset, SourceInfo
 from dafoes_ros.learning.data.ik import pinocchio_solver
 from dafoes_ros.learning.data.layout import ORIENTATION, POSITION
 from dafoes_ros.learning.data.readers import read_dafoes_scene
 from dafoes_ros.learning.data.stats import DatasetStats
-from dafoes_ros.learning.data.visual import project_point
+from dafoes_ros.learning.data.visual import VisualConfig, project_point
 from dafoes_ros.sim.physics import ContactState
 from dafoes_ros.sim.render import Renderer
 from dafoes_ros.sim.rig import SIM_FILE, TRUTH_FILE
@@ -117,8 +117,8 @@ def test_the_scene_carries_the_camera_pose_and_the_pipeline_finds_the_tool(clip:
     own, _ = plant.renderer.camera.project(data.states[:, POSITION])
     assert np.abs(uv - own).max() < 0.01  # the pipeline's projection is the renderer's
     height, width = plant.renderer.camera.height, plant.renderer.camera.width
-    centre = tool_tip_center(data, height, width)  # the zoom centre: inside the image
-    assert centre is not None and 0 <= centre[0] < width and 0 <= centre[1] < height
+    centres = tool_tip_centers(data, VisualConfig(zoom=1.5))  # the zoom centres: inside the image
+    assert centres is not None and np.all((centres >= 0) & (centres < [width, height]))
     background = _tool_free_frame(plant)
     misses = []
     for i in range(0, len(data.frames), 10):

@@ -9,10 +9,12 @@ as gaps with the number of samples they miss. Alignment never relies on sample c
   linear interpolation between the two samples that bracket each stamp when both lie within
   the tolerance, and not at all otherwise (no extrapolation: the caller drops and counts
   those rows, which lie at the edges or in holes of the value stream);
-- an event stream (the camera frames) is matched to the latest clock stamp at or before
-  each event within the tolerance, so that a reader pairing a frame with the latest row
-  (causal, as live inference sees it) and one pairing it with the nearest row both find a
-  row within tolerance; unmatched events are counted by where they lie.
+- an event stream (the camera frames) is matched to the first clock stamp at or after each
+  event within the tolerance: a sample (frame + state + force label) is then stamped with a
+  state that comes after everything it holds, so the label at stamp ``t`` is predicted from
+  inputs stamped at or before ``t``, exactly as the live estimator sees them (it estimates
+  at every state update from the frames already received); unmatched events are counted by
+  where they lie.
 """
 
 from __future__ import annotations
@@ -195,12 +197,12 @@ def interpolate_at(
     return out, exact | both
 
 
-def previous_indices(query: Any, stamps: np.ndarray, tolerance_ns: int) -> np.ndarray:
-    """Index of the latest sorted stamp at or before each query, within ``tolerance_ns``; -1 if none."""
+def next_indices(query: Any, stamps: np.ndarray, tolerance_ns: int) -> np.ndarray:
+    """Index of the first sorted stamp at or after each query, within ``tolerance_ns``; -1 if none."""
     q = _as_stamps(query)
-    idx = np.searchsorted(stamps, q, side='right') - 1
-    ok = idx >= 0
-    ok[ok] = q[ok] - stamps[idx[ok]] <= tolerance_ns
+    idx = np.searchsorted(stamps, q, side='left')
+    ok = idx < len(stamps)
+    ok[ok] = stamps[idx[ok]] - q[ok] <= tolerance_ns
     return np.where(ok, idx, -1).astype(np.int64)
 
 

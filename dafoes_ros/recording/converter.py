@@ -6,7 +6,8 @@ provisional names), states and forces are kept in memory. Then each stream is cl
 linearly interpolated at each state stamp (a force-estimation label belongs to the instant
 the state was sampled; nearest-previous would lag it by up to one F/T period), state rows
 without a force sample within tolerance are dropped, and each frame is matched to the
-latest labelled row at or before it within tolerance. Frames without one (typically at the
+first labelled row at or after it within tolerance (the sample's stamp comes after all it
+holds, as live: :mod:`dafoes_ros.core.alignment`). Frames without one (typically at the
 start and end of a recording) are dropped and counted, never silently paired with a
 distant row. The camera pose comes from the bag's static transforms (``/tf_static``, as the
 camera node publishes the calibration): ``base_frame`` -> the CameraInfo frame, composed
@@ -31,10 +32,10 @@ from dafoes_ros.core.alignment import (
     classify_unmatched,
     clean_stream,
     interpolate_at,
-    previous_indices,
+    next_indices,
 )
 from dafoes_ros.core.kinematics.chain import KinematicsError
-from dafoes_ros.core.kinematics.pose import as_se3
+from dafoes_ros.core.kinematics.static_tree import StaticTree, add_transforms, static_transform
 from dafoes_ros.errors import BagError
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.msgs import stamp_to_ns
@@ -236,7 +237,7 @@ class _Collected:
     force_rows: list[tuple[float, float, float]] = field(default_factory=list)
     camera: dict[str, Any] | None = None
     #: Static transforms: child frame -> (parent frame, [x y z qx qy qz qw]).
-    static: dict[str, tuple[str, list[float]]] = field(default_factory=dict)
+    static: StaticTree = field(default_factory=dict)
 
     def add(self, kind: str, msg: Any, recv_ns: int, pool: PngPool, frames_dir: Path) -> None:
         if kind == 'state':
@@ -252,10 +253,7 @@ class _Collected:
             self.frames.add(msg, recv_ns)
             pool.submit(frames_dir / _raw_name(index), pixels, conversion)
         elif kind == 'tf':
-            for tf in msg.transforms:
-                t, q = tf.transform.translation, tf.transform.rotation
-                pose = [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
-                self.static[str(tf.child_frame_id)] = (str(tf.header.frame_id), pose)
+            add_transforms(self.static, msg.transforms)
         elif self.camera is None:
             self.camera = _camera(msg)
 
@@ -331,32 +329,6 @@ def _extrinsics(cfg: ConvertConfig, data: _Collected, warnings: list[str]) -> di
     }
 
 
-def _ancestors(tree: dict[str, tuple[str, list[float]]], frame: str) -> dict[str, np.ndarray]:
-    """Every ancestor of ``frame`` in the static tree (itself included) -> T_ancestor_frame."""
-    out = {frame: np.eye(4)}
-    while frame in tree and len(out) <= len(tree):
-        parent, pose = tree[frame]
-        out[parent] = as_se3(pose, f'transform {parent} -> {frame}').homogeneous @ out[frame]
-        frame = parent
-    return out
-
-
-def static_transform(tree: dict[str, tuple[str, list[float]]], base: str, frame: str) -> np.ndarray | None:
-    """4x4 pose of ``frame`` in ``base`` through a static tree (child -> (parent, pose 7-vector)),
-    via their closest common ancestor; None when the two are not linked.
-
-    Raises:
-        KinematicsError: A transform on the path has a zero quaternion or is not finite.
-
-    """
-    up_frame, up_base = _ancestors(tree, frame), _ancestors(tree, base)
-    common = next((a for a in up_frame if a in up_base), None)
-    if common is None:
-        return None
-    result: np.ndarray = np.linalg.inv(up_base[common]) @ up_frame[common]
-    return result
-
-
 def _align_and_write(
     scene: Path, cfg: ConvertConfig, warnings: list[str], data: _Collected
 ) -> dict[str, Any]:
@@ -377,7 +349,7 @@ def _align_and_write(
     unlabelled = classify_unmatched(labelled)
     warnings += _unmatched_warning('state rows without a force', unlabelled, cfg.force_tolerance_ms)
     row_stamps = states.stamps[labelled]
-    match = previous_indices(frames.stamps, row_stamps, _ns(cfg.frame_tolerance_ms)) >= 0
+    match = next_indices(frames.stamps, row_stamps, _ns(cfg.frame_tolerance_ms)) >= 0
     unmatched = classify_unmatched(match)
     warnings += _unmatched_warning('frames without a labelled state', unmatched, cfg.frame_tolerance_ms)
     if not row_stamps.size or not match.any():

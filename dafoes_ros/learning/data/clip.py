@@ -47,6 +47,8 @@ class Clip:
         metadata: Session metadata (material, structure, position, ...), strings.
         camera_k: 3x3 camera matrix of the source images, when known.
         t_base_camera: 4x4 camera pose in the robot base frame, when known.
+        tool_positions: (N, 3) tool position (base frame, m) the tool-tip zoom of each frame
+            centres on; None: the position of each frame's own state.
     """
 
     source: str
@@ -59,11 +61,15 @@ class Clip:
     metadata: dict[str, str] = field(default_factory=dict)
     camera_k: np.ndarray | None = None
     t_base_camera: np.ndarray | None = None
+    tool_positions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.frames)
         if not (len(self.frame_ids) == len(self.states) == len(self.forces) == n):
             raise DatasetError(f'{self.path}: {n} frames but {len(self.states)} states')
+        if self.tool_positions is not None and np.shape(self.tool_positions) != (n, 3):
+            shape = np.shape(self.tool_positions)
+            raise DatasetError(f'{self.path}: tool_positions must be ({n}, 3), got {shape}')
 
     def __len__(self) -> int:
         return len(self.frames)

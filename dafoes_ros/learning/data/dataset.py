@@ -166,7 +166,7 @@ class ForceDataset(Dataset):
             else:
                 states, force = solved, new_force
                 if images is not None:
-                    affine = pixel_map(self.frames[clip.key].window.intrinsics(clip.camera_k), a)
+                    affine = pixel_map(self.frames[clip.key].windows[end].intrinsics(clip.camera_k), a)
         else:
             tag = ''
         if images is None:

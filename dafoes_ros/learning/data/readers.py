@@ -4,7 +4,10 @@
   ``timestamp_ns`` at the state rate, ``frames.csv`` (index, timestamp_ns, file), ``scene.yaml``
   (session keys under ``session:`` or at the top level, ``camera: {K: 9 floats}``,
   ``camera_extrinsics: {T_base_camera: 16 floats}``, both row-major).
-  Each frame takes the latest label row at or before its timestamp (causal, as live inference).
+  Each frame takes the first label row at or after its timestamp (the sample's stamp comes
+  after all it holds, as live inference sees it: :mod:`dafoes_ros.core.alignment`); the
+  tool-tip zoom uses the tool position of the latest row at or before the frame (what the
+  live estimator knows when the frame arrives).
 * DaFoEs, original public layout: ``labels.csv`` of 26 + 3 columns without time, frames
   ``RGB_frames/*.png``; frame ``i`` takes row ``i * (rows // frames)`` (the reference's rule),
   rows are at ``state_rate_hz``; material, geometry, structure, colour and position come from
@@ -40,7 +43,7 @@ from dafoes_ros.formats.scene import (
 )
 from dafoes_ros.learning.data.clip import BadInputError, Clip, SkipCounter
 from dafoes_ros.learning.data.generalize import generalize
-from dafoes_ros.learning.data.layout import STATE_SIZE
+from dafoes_ros.learning.data.layout import POSITION, STATE_SIZE
 from dafoes_ros.learning.data.tables import read_header, read_numeric
 
 #: Folder-name fields of the original release, in order (e.g. ``E_P_S_P_C``).
@@ -155,15 +158,17 @@ def _read_converted(path: Path, source: str, header: list[str], options: ReaderO
     if frame_header[:3] != list(FRAME_COLUMNS):
         raise BadInputError(f'{frames_file}: header {frame_header} is not {list(FRAME_COLUMNS)}')
     files, ids, frame_stamps = _frame_rows(frames_file, path, counter)
-    row = np.searchsorted(stamps, frame_stamps, side='right') - 1
-    keep = row >= 0
+    row = np.searchsorted(stamps, frame_stamps, side='left')
+    keep = row < len(stamps)
     files = [f for f, k in zip(files, keep, strict=True) if k]
     ids, row = ids[keep], row[keep]
+    before = np.searchsorted(stamps, frame_stamps[keep], side='right') - 1
+    tips = states[np.where(before >= 0, before, row)][:, POSITION]
     data = scene_metadata(path)
     k, t = _camera(path / SCENE_FILE, data)
     session = {**data, **(data.get('session') or {})}
     meta = {key: str(session[key]) for key in SESSION_KEYS if session.get(key) is not None}
-    return _assemble(path, source, files, ids, row, states, forces, meta, options, k, t)
+    return _assemble(path, source, files, ids, row, states, forces, meta, options, k, t, tips)
 
 
 def _frame_rows(frames_file: Path, scene: Path,
@@ -214,14 +219,14 @@ def _read_original(path: Path, source: str, options: ReaderOptions, counter: Ski
 
 def _assemble(path: Path, source: str, files: list[Path], ids: np.ndarray, row: np.ndarray,
               states: np.ndarray, forces: np.ndarray, meta: dict[str, str], options: ReaderOptions,
-              k: np.ndarray | None, t: np.ndarray | None) -> Clip:
+              k: np.ndarray | None, t: np.ndarray | None, tips: np.ndarray | None = None) -> Clip:
     keep = _trim(len(files), options.trim_frames)
     row = row[keep]
     return Clip(
         source=source, name=path.name, path=path, frames=files[keep], frame_ids=ids[keep],
         states=_pick_rows(states, row, options.average_rows),
         forces=_pick_rows(forces, row, options.average_rows),
-        metadata=meta, camera_k=k, t_base_camera=t,
+        metadata=meta, camera_k=k, t_base_camera=t, tool_positions=None if tips is None else tips[keep],
     )
 
 

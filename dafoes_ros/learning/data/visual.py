@@ -4,6 +4,12 @@ One square window of the source image goes to the output: the centre crop of sid
 (clamped to the image), then a square of side ``crop / zoom`` inside it, centred on the tool
 tip when known (clamped to stay inside the crop), image centre otherwise; it is resized to
 ``size``. Pixel coordinates follow OpenCV/ROS: pixel centres at integer coordinates.
+
+The tool tip of a frame is the tool position the robot state gave when the frame was taken
+(the latest state at or before it), projected with the camera calibration: one window per
+frame, so that the live estimator, which knows only the past, cuts exactly what training
+cut. (The paper zooms "towards the centroid of the image plane, close to the tool tip";
+``zoom_center: image`` keeps the image centre.)
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import torch
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+ZOOM_CENTERS = ('tool_tip', 'image')
 
 
 @dataclass(frozen=True)
@@ -29,8 +36,14 @@ class VisualConfig:
     zoom: float = 1.0
     mean: tuple[float, float, float] = field(default=IMAGENET_MEAN)
     std: tuple[float, float, float] = field(default=IMAGENET_STD)
+    #: 'tool_tip' (the projected tool position, where the calibration is known) or 'image'.
+    zoom_center: str = 'tool_tip'
 
     def __post_init__(self) -> None:
+        if self.zoom_center not in ZOOM_CENTERS:
+            raise ValueError(
+                f'VisualConfig.zoom_center must be one of {ZOOM_CENTERS}, got {self.zoom_center!r}'
+            )
         if self.crop < 1 or self.size < 1:
             raise ValueError(f'VisualConfig crop and size must be positive, got {self.crop}, {self.size}')
         if self.zoom < 1.0:
@@ -38,8 +51,13 @@ class VisualConfig:
         if len(self.mean) != 3 or len(self.std) != 3 or min(self.std) <= 0:
             raise ValueError('VisualConfig mean/std need 3 values, std positive')
 
+    @property
+    def needs_tool_tip(self) -> bool:
+        """Whether the window depends on the tool tip (a zoom towards it), hence on a calibration."""
+        return self.zoom > 1.0 and self.zoom_center == 'tool_tip'
+
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (ints, floats, lists)."""
+        """Plain dict (ints, floats, lists, strings)."""
         d = asdict(self)
         d['mean'], d['std'] = list(self.mean), list(self.std)
         return d
@@ -47,7 +65,7 @@ class VisualConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> VisualConfig:
         """Inverse of :meth:`to_dict`; unknown keys are an error."""
-        unknown = set(data) - {'crop', 'size', 'zoom', 'mean', 'std'}
+        unknown = set(data) - {'crop', 'size', 'zoom', 'mean', 'std', 'zoom_center'}
         if unknown:
             raise ValueError(f'VisualConfig: unknown keys {sorted(unknown)}')
         d = dict(data)
