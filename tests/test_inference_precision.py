@@ -68,6 +68,24 @@ def test_cpu_with_native_bf16_takes_bf16_channels_last(capabilities, flag: str) 
     assert prec.NATIVE_BF16_FLAGS[flag] in got.reason
 
 
+@pytest.mark.parametrize('isa', ['AVX2', 'avx512_core'])
+def test_onednn_capped_below_bf16_keeps_float32(
+    capabilities, monkeypatch: pytest.MonkeyPatch, isa: str
+) -> None:
+    capabilities('amx_bf16')
+    monkeypatch.setenv('ONEDNN_MAX_CPU_ISA', isa)
+    got = detect('cpu', tiny('cnn'))
+    assert path(got) == FP32 and 'caps oneDNN below bfloat16' in got.reason
+    monkeypatch.setenv('ONEDNN_MAX_CPU_ISA', 'AVX512_CORE_AMX')
+    assert path(detect('cpu', tiny('cnn'))) == BF16_CL
+
+
+def test_disabled_onednn_keeps_float32(capabilities, monkeypatch: pytest.MonkeyPatch) -> None:
+    capabilities('avx512_bf16')
+    monkeypatch.setattr(torch.backends.mkldnn, 'enabled', False)
+    assert path(detect('cpu', tiny('cnn'))) == FP32
+
+
 def test_vit_takes_bf16_contiguous_and_fc_float32(capabilities) -> None:
     capabilities('amx_bf16')
     assert path(detect('cpu', tiny('vit'))) == (torch.bfloat16, False)

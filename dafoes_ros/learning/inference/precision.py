@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import os
 import statistics
 import time
 from collections.abc import Callable, Collection, Iterator, Sequence
@@ -149,6 +150,21 @@ def native_bf16(features: Collection[str]) -> list[str]:
     return [label for flag, label in NATIVE_BF16_FLAGS.items() if flag in features]
 
 
+#: ONEDNN_MAX_CPU_ISA values below the first with bfloat16 dot products (AVX512_CORE_BF16).
+_ISA_WITHOUT_BF16 = ('SSE41', 'AVX', 'AVX2', 'AVX2_VNNI', 'AVX2_VNNI_2', 'AVX512_CORE', 'AVX512_CORE_VNNI')
+
+
+def onednn_block() -> str:
+    """Why oneDNN cannot run bfloat16 natively here despite the CPU ('' when it can)."""
+    if not (torch.backends.mkldnn.is_available() and torch.backends.mkldnn.enabled):
+        return 'oneDNN (torch.backends.mkldnn) is unavailable or disabled'
+    for var in ('ONEDNN_MAX_CPU_ISA', 'DNNL_MAX_CPU_ISA'):
+        isa = os.environ.get(var, '').strip().upper()
+        if isa in _ISA_WITHOUT_BF16:
+            return f'{var}={isa} caps oneDNN below bfloat16'
+    return ''
+
+
 def cuda_bf16(device: torch.device) -> bool:
     """Whether the CUDA device computes in bfloat16 natively (Ampere or later)."""
     with torch.cuda.device(device):
@@ -168,7 +184,8 @@ def detect(
 
     CUDA: bfloat16 where native (else float16), channels-last for a convolutional encoder.
     CPU: bfloat16 (channels-last for a convolutional encoder) with AVX512-BF16 / AMX-BF16 /
-    Arm BF16, else float32 contiguous. Other devices, and models without an encoder: float32.
+    Arm BF16 and oneDNN free to use them (enabled, ONEDNN_MAX_CPU_ISA not below
+    AVX512_CORE_BF16), else float32 contiguous. Other devices, and models without an encoder: float32.
 
     Args:
         device: Where the encoder runs (default: the model's device, else CPU).
@@ -191,9 +208,13 @@ def detect(
     if dev.type != 'cpu':
         return Precision(reason=f'{dev.type}: no precision rule, float32')
     found = native_bf16(cpu_features() if features is None else features)
-    if found:
-        return Precision(torch.bfloat16, conv, f'{cpu_name()} CPU with {" and ".join(found)}')
-    return Precision(reason=f'{cpu_name()} CPU: no native bfloat16')
+    if not found:
+        return Precision(reason=f'{cpu_name()} CPU: no native bfloat16')
+    cpu = f'{cpu_name()} CPU with {" and ".join(found)}'
+    blocked = onednn_block()
+    if blocked:
+        return Precision(reason=f'{cpu}, but {blocked}')
+    return Precision(torch.bfloat16, conv, cpu)
 
 
 def default_candidates(
