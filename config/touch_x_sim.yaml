@@ -16,3 +16,9 @@ touch_x_sim:
       max_force_n: 3.0            # the device's own feedback force limit
       reconnect_initial_s: 0.1
       reconnect_max_s: 2.0
+    hand:                         # the operator's hand on the stylus (dafoes_ros/devices/touch_x/hand.py)
+      enabled: false              # true: the rendered force pushes the stylus from the script
+      mass_kg: 0.5                # hand, fingers and stylus (assumed)
+      stiffness_n_m: 800.0        # grip stiffness about the intended position (assumed)
+      damping_n_s_m: 20.0         # grip damping (assumed)
+      max_step_s: 0.001           # longest integration step

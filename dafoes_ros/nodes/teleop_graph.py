@@ -56,15 +56,24 @@ class SimulatedTeleop:
 
 
 def simulated_teleop(
-    host: InProcessHost, motion: Motion, *, teleop_parameters: Parameters | None = None
+    host: InProcessHost,
+    motion: Motion,
+    *,
+    teleop_parameters: Parameters | None = None,
+    operator_parameters: Parameters | None = None,
 ) -> SimulatedTeleop:
-    """Add the simulated teleoperation loop to ``host``; the simulated Touch X plays ``motion``."""
+    """Add the simulated teleoperation loop to ``host``; the simulated Touch X plays ``motion``.
+
+    ``operator_parameters`` go to ``touch_x_sim`` (e.g. ``hand.enabled``); its port is wired here.
+    """
     robot = host.add_node(
         ElfinSim, parameters={'port': 0, 'sim.initial_joints_rad': [float(v) for v in ELFIN3_HOME]}
     )
     driver = host.add_node(ElfinDriver, parameters={'elfin.port': robot.port})
     bridge = host.add_node(TouchXBridge, parameters={'server.port': 0})
-    operator = host.add_node(TouchXSim, parameters={'sender.port': bridge.server.port})
+    operator = host.add_node(
+        TouchXSim, parameters={**(operator_parameters or {}), 'sender.port': bridge.server.port}
+    )
     operator.leader.set_motion(motion)
     teleop = host.add_node(Teleop, parameters=teleop_parameters)
     return SimulatedTeleop(host, operator.leader, robot, driver, bridge, teleop, operator)

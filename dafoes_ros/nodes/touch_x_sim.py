@@ -14,15 +14,21 @@ the script:
 
 ``demo`` and ``still`` hold the grey button (button 1) throughout, as ``teleop`` expects
 with ``mapping.deadman: true``. The force feedback received is recorded by the device.
+With ``hand.enabled`` the force the device renders acts on the stylus through the operator's
+hand model (:mod:`~dafoes_ros.devices.touch_x.hand`, parameters ``hand.*``): the samples sent
+are the script displaced by the hand's deflection, and each step's rendered force and
+deflection are kept in ``rendered`` (host time, for the simulated rig's measurements).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from dafoes_ros.devices.touch_x.hand import HandConfig
 from dafoes_ros.devices.touch_x.motion import (
     HapticSample,
     Motion,
+    Vec3,
     Waypoint,
     WaypointMotion,
     demo_motion,
@@ -50,6 +56,16 @@ class TouchXSimConfig:
     motion: str = 'demo'
     demo_side_m: float = 0.04
     demo_period_s: float = 4.0
+    hand: HandConfig = field(default_factory=HandConfig)
+
+
+@dataclass(frozen=True)
+class RenderedSample:
+    """One step of the simulated device with the hand model: host time, rendered force, deflection."""
+
+    stamp_ns: int
+    force: Vec3
+    deflection: Vec3
 
 
 def scripted_motion(cfg: TouchXSimConfig) -> Motion:
@@ -77,13 +93,26 @@ class TouchXSim(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.config = cfg = ctx.declare_config(TouchXSimConfig)
-        self.leader = SimulatedTouchX(cfg.sender, scripted_motion(cfg))
+        hand = cfg.hand if cfg.hand.enabled else None
+        self.leader = SimulatedTouchX(cfg.sender, scripted_motion(cfg), hand=hand)
+        #: Per step with the hand model: what the device rendered and the stylus deflection.
+        self.rendered: list[RenderedSample] = []
         ctx.add_on_shutdown(self.leader.stop)
         ctx.create_timer(1.0 / cfg.sender.rate_hz, self._step)
-        ctx.logger.info('simulated Touch X (%s) to %s:%d', cfg.motion, cfg.sender.host, cfg.sender.port)
+        ctx.logger.info(
+            'simulated Touch X (%s) to %s:%d%s',
+            cfg.motion,
+            cfg.sender.host,
+            cfg.sender.port,
+            ', rendering on the hand model' if hand else '',
+        )
 
     def _step(self) -> None:
         self.leader.step()
+        hand = self.leader.hand
+        if hand is not None:
+            sample = RenderedSample(self.ctx.now_ns(), self.leader.rendered_force, hand.deflection)
+            self.rendered.append(sample)
 
 
 main = ros_main(TouchXSim)

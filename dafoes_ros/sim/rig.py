@@ -10,6 +10,13 @@ One clip, on the in-process host::
 The plant reads the arm's joints from the simulated controller (the physical coupling),
 computes the contact (:mod:`dafoes_ros.sim.physics`) and the wrench the sensor feels, and
 keeps the true force at the tip (the ground truth the recorded label should match).
+
+With ``feedback`` (:class:`FeedbackOptions`, off by default) the haptic loop is closed too:
+``force_estimator`` (the checkpoint, ``feedback_enabled``) -> ``/haptic/feedback`` ->
+``touch_x_bridge`` -TCP-> the simulated Touch X, whose rendered force pushes the stylus
+through the operator's hand model (:mod:`dafoes_ros.devices.touch_x.hand`). The estimator reads
+the rig state through :class:`EstimatorInputGate`, which can stop it (a lost estimator input);
+:mod:`dafoes_ros.sim.haptic_loop` measures the loop.
 """
 
 from __future__ import annotations
@@ -29,14 +36,17 @@ from dafoes_ros.core.kinematics import TOOL_FRAME, elfin3_model
 from dafoes_ros.devices.camera.client import CameraIntrinsics, Image
 from dafoes_ros.devices.elfin.sim import ElfinSimController
 from dafoes_ros.devices.sri_ft.sim import FtSimConfig
+from dafoes_ros.devices.touch_x.hand import HandConfig
 from dafoes_ros.devices.touch_x.motion import HapticSample, Waypoint, WaypointMotion
 from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.camera import Camera
 from dafoes_ros.nodes.ft_compensation import FtCompensation
 from dafoes_ros.nodes.ft_sensor import FtSensor
 from dafoes_ros.nodes.host.inprocess import DEFAULT_START_NS, InProcessHost
+from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.recorder import TOPIC_TYPES, RecorderNode
 from dafoes_ros.nodes.teleop_graph import simulated_teleop
+from dafoes_ros.nodes.touch_x_sim import RenderedSample
 from dafoes_ros.sim.operator import OperatorScript, TeleopFrame, plan_session
 from dafoes_ros.sim.physics import ContactSimulator, ContactState, PhantomModel, SimError
 from dafoes_ros.sim.render import Renderer, domain
@@ -64,6 +74,87 @@ RECORDED_TOPICS = (
     topics.FT_RAW,
     topics.ROBOT_JOINT_STATES,
 )
+#: What a feedback session records in addition: the estimate and the force sent to the device.
+FEEDBACK_TOPICS = (topics.FORCE_ESTIMATED, topics.HAPTIC_FEEDBACK)
+#: The rig state as the estimator receives it, through :class:`EstimatorInputGate`.
+ESTIMATOR_STATE_TOPIC = '/sim/estimator/rig_state'
+
+
+@dataclass(frozen=True)
+class FeedbackOptions:
+    """A feedback session: the estimator's checkpoint, the operator's hand, a fault to inject.
+
+    Attributes:
+        checkpoint: The ``force_estimator`` checkpoint.
+        hand: The hand model (``enabled`` is forced on).
+        estimator_parameters: Overrides of ``force_estimator`` parameters (``feedback.scale``, ...).
+        estimates_until_s: Clip time (s) at which the estimator stops receiving the rig state
+            (None: never), to check that the rendered force then falls to zero.
+
+    """
+
+    checkpoint: Path
+    hand: HandConfig = field(default_factory=lambda: HandConfig(enabled=True))
+    estimator_parameters: dict[str, Any] = field(default_factory=dict)
+    estimates_until_s: float | None = None
+
+
+@dataclass
+class FeedbackRecord:
+    """What a feedback session adds to its :class:`Clip`."""
+
+    #: Every step of the simulated Touch X: host time, rendered force, hand deflection.
+    rendered: list[RenderedSample]
+    #: The estimator's counters and its feedback's limit counters.
+    estimator_counts: dict[str, int]
+    feedback_counts: dict[str, int]
+    #: The parameters the estimator ran with (the wiring and the overrides).
+    estimator_parameters: dict[str, Any]
+    #: Host time at which the estimator input was cut (None: never).
+    cut_ns: int | None = None
+
+
+class EstimatorInputGate(Node):
+    """Forwards ``/rig/state`` to the estimator's state topic until ``until_ns`` (0: always)."""
+
+    NAME = 'sim_estimator_gate'
+
+    def __init__(self, ctx: NodeContext) -> None:
+        super().__init__(ctx)
+        self.until_ns = 0
+        self.forwarded = 0
+        self._pub = ctx.create_publisher('dafoes_msgs/msg/RigState', ESTIMATOR_STATE_TOPIC)
+        ctx.create_subscription('dafoes_msgs/msg/RigState', topics.RIG_STATE, self._on_state)
+
+    def _on_state(self, msg: Any) -> None:
+        if self.until_ns and self.ctx.now_ns() >= self.until_ns:
+            return
+        self.forwarded += 1
+        self._pub.publish(msg)
+
+
+def estimator_parameters(options: FeedbackOptions) -> dict[str, Any]:
+    """``force_estimator`` parameters of a feedback session.
+
+    ``encoder: inline`` (encode frames synchronously on the simulated clock: deterministic) is
+    passed only when the node declares an ``encoder`` parameter.
+    """
+    from dafoes_ros.nodes.force_estimator import ForceEstimatorConfig
+
+    params: dict[str, Any] = {
+        'checkpoint': str(options.checkpoint),
+        'device': 'cpu',
+        'feedback_enabled': True,
+        'feedback.leader_to_follower_rpy': list(LEADER_TO_FOLLOWER_RPY),
+        'topics.state': ESTIMATOR_STATE_TOPIC,
+    }
+    if 'encoder' in {f.name for f in dataclasses.fields(ForceEstimatorConfig)}:
+        params['encoder'] = 'inline'
+    return {**params, **options.estimator_parameters}
+
+
+def _hand_parameters(hand: HandConfig) -> dict[str, Any]:
+    return {f'hand.{k}': v for k, v in {**dataclasses.asdict(hand), 'enabled': True}.items()}
 
 
 class RigPlant:
@@ -162,6 +253,8 @@ class Clip:
     stats: dict[str, dict[str, int]] = field(default_factory=dict)
     #: The teleop core's counters (clamps, ``force_stop``, ``leader_lost``, ...).
     teleop_counts: dict[str, int] = field(default_factory=dict)
+    #: A feedback session's records (None without feedback).
+    feedback: FeedbackRecord | None = None
 
     def faults(self) -> dict[str, int]:
         """Teleop counters that mean the clip did not follow its script."""
@@ -172,12 +265,14 @@ class Clip:
         return np.array(self.plant.truth, dtype=np.float64).reshape(-1, 5)
 
 
-def _recorder_parameters(out_dir: Path, name: str, session: dict[str, str]) -> dict[str, Any]:
+def _recorder_parameters(
+    out_dir: Path, name: str, session: dict[str, str], recorded: tuple[str, ...] = RECORDED_TOPICS
+) -> dict[str, Any]:
     return {
         'output_dir': str(out_dir),
         'bag_name': name,
-        'topics': list(RECORDED_TOPICS),
-        'types': [TOPIC_TYPES[t] for t in RECORDED_TOPICS],
+        'topics': list(recorded),
+        'types': [TOPIC_TYPES[t] for t in recorded],
         **{f'session.{k}': v for k, v in session.items()},
     }
 
@@ -189,11 +284,13 @@ def simulate_clip(
     *,
     name: str | None = None,
     start_ns: int = DEFAULT_START_NS,
+    feedback: FeedbackOptions | None = None,
 ) -> Clip:
     """Simulate and record clip ``index`` of ``scene`` as a bag in ``out_dir``.
 
     The clip uses seed ``scene.seed + index`` and phantom position
-    ``scene.phantom.positions[index % len(positions)]``.
+    ``scene.phantom.positions[index % len(positions)]``. With ``feedback`` the haptic loop is
+    closed (see the module docstring) and the bag also records :data:`FEEDBACK_TOPICS`.
     """
     seed = scene.seed + index
     position = scene.phantom.positions[index % len(scene.phantom.positions)]
@@ -216,14 +313,21 @@ def simulate_clip(
     )
     box_port = box.start()
     graph = None
+    record: FeedbackRecord | None = None
+    recorded = RECORDED_TOPICS + (FEEDBACK_TOPICS if feedback else ())
     try:
         recorder = host.add_node(
             RecorderNode,
-            parameters=_recorder_parameters(out_dir, clip_id, session_metadata(scene, position, clip_id)),
+            parameters=_recorder_parameters(
+                out_dir, clip_id, session_metadata(scene, position, clip_id), recorded
+            ),
         )
         # A placeholder motion until the plant exists: the script needs the engaged tip pose.
         graph = simulated_teleop(
-            host, WaypointMotion([Waypoint(0.0, HapticSample())]), teleop_parameters=teleop_params
+            host,
+            WaypointMotion([Waypoint(0.0, HapticSample())]),
+            teleop_parameters=teleop_params,
+            operator_parameters=_hand_parameters(feedback.hand) if feedback else None,
         )
         plant = RigPlant(scene, position, graph.robot.controller, seed)
         script = plan_session(
@@ -263,11 +367,24 @@ def simulate_clip(
         )
         camera = host.add_node(Camera, parameters=_camera_parameters(scene, plant))
         camera.client.source = RenderedCamera(plant)
+        estimator = None
+        if feedback is not None:
+            from dafoes_ros.nodes.force_estimator import ForceEstimator
+
+            gate = host.add_node(EstimatorInputGate)
+            if feedback.estimates_until_s is not None:
+                gate.until_ns = host.now_ns + round(feedback.estimates_until_s * 1e9)
+            params = estimator_parameters(feedback)
+            estimator = host.add_node(ForceEstimator, parameters=params)
+            record = FeedbackRecord(graph.operator.rendered, {}, {}, params, gate.until_ns or None)
         if not box.wait_streaming(WALL_TIMEOUT_S):
             raise SimError(f'simulated SRI box: ft_sensor did not start the stream within {WALL_TIMEOUT_S} s')
         host.run_for(scene.operator.duration_s)
         stats = host.stats()
         teleop_counts = {k: int(v) for k, v in graph.teleop.controller.counts.items()}
+        if record is not None and estimator is not None:
+            record.estimator_counts = {k: int(v) for k, v in estimator.counts.items()}
+            record.feedback_counts = {k: int(v) for k, v in estimator.feedback.counts.items()}
     finally:
         if graph is not None:
             graph.close()
@@ -275,7 +392,9 @@ def simulate_clip(
         box.stop()
         params_dir.cleanup()
     wall_s = time.perf_counter() - wall
-    return Clip(recorder.bag_path, position, script, plant, recorder.counts(), wall_s, stats, teleop_counts)
+    return Clip(
+        recorder.bag_path, position, script, plant, recorder.counts(), wall_s, stats, teleop_counts, record
+    )
 
 
 def _wall_timeouts_file(folder: Path) -> Path:

@@ -4,17 +4,23 @@ Two ways to run it. Deterministic stepping (:meth:`SimulatedTouchX.step`) advanc
 script by one sample period of *script* time and sends one STATE; the sender's timeouts run
 on the same script time, so an in-process host or a test can drive it sample by sample.
 Wall-time mode (:meth:`start`/:meth:`stop`) streams at the configured rate in a thread.
-Feedback received is recorded with the script time it arrived at. Faults for tests:
+Feedback received is recorded with the script time it arrived at. With a ``hand`` model
+(:mod:`~dafoes_ros.devices.touch_x.hand`) the force the sender renders also acts on the
+stylus: each sample sent is the script's (the operator's intent) displaced by the hand's
+deflection under the rendered force. Without one (the default) the script is sent as is.
+Faults for tests:
 :meth:`pause` (stall: keep the connection, send nothing), :meth:`hang_up` (disconnect),
 :meth:`restart` (a new sender process: new connection, sequence from 0), :meth:`send_raw`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass
 
+from dafoes_ros.devices.touch_x.hand import HandConfig, OperatorHand
 from dafoes_ros.devices.touch_x.motion import HapticSample, Motion, Vec3, demo_motion
 from dafoes_ros.devices.touch_x.sender import SenderConfig, TouchXSender
 from dafoes_ros.errors import DeviceError
@@ -36,12 +42,22 @@ class SimulatedTouchX:
     Args:
         config: Where the bridge is, the rate, timeouts.
         motion: The stylus trajectory (default: a looping 4 cm square).
+        hand: The operator's hand model; None: the rendered force moves nothing.
 
     """
 
-    def __init__(self, config: SenderConfig | None = None, motion: Motion | None = None) -> None:
+    def __init__(
+        self,
+        config: SenderConfig | None = None,
+        motion: Motion | None = None,
+        *,
+        hand: HandConfig | None = None,
+    ) -> None:
         self.config = config or SenderConfig(name='touch_x_sim')
         self._motion: Motion = motion or demo_motion()
+        #: The hand on the stylus (None: no model).
+        self.hand = OperatorHand(hand) if hand is not None else None
+        self._hand_t_s: float | None = None
         self._lock = threading.Lock()
         self._t_s = 0.0
         self._wall_start: float | None = None
@@ -73,9 +89,23 @@ class SimulatedTouchX:
             self._motion = motion
             self._offset_s = self.time_s if restart_time else 0.0
 
+    @property
+    def rendered_force(self) -> Vec3:
+        """The force the device renders now (N, device frame; zero when stale or disconnected)."""
+        return self.sender.force
+
     def _sample(self) -> HapticSample:
         with self._lock:
-            return self._motion.sample(self.time_s - self._offset_s)
+            t = self.time_s
+            sample = self._motion.sample(t - self._offset_s)
+            if self.hand is None:
+                return sample
+            # the force rendered since the last sample acted on the hand until now
+            dt = 0.0 if self._hand_t_s is None else t - self._hand_t_s
+            self._hand_t_s = t
+            d = self.hand.advance(dt, self.sender.force)
+            p = sample.position
+            return dataclasses.replace(sample, position=(p[0] + d[0], p[1] + d[1], p[2] + d[2]))
 
     def _record(self, fb: proto.Feedback) -> None:
         self.feedback.append(FeedbackRecord(self.time_s, fb.force, fb.state_seq))
