@@ -9,14 +9,20 @@ re-encode all 5 frames for every prediction and start two LSTMs from random stat
 This project's figures:
 
 * ``forward``: one ``model(images, states)`` call, float32, inference mode (what the
-  paper times); ``forward bf16+cl``: the encoder in bfloat16, channels-last.
+  paper times); ``fwd chosen``: the same with the encoder in the precision chosen for this
+  CPU (``dafoes_ros.learning.inference.precision``: ``--precision auto`` detects native
+  bfloat16, AVX512-BF16 / AMX-BF16, and takes bfloat16 + channels-last for a ResNet only
+  there; ``measure`` times float32 and the candidates at start-up; or force a dtype). Where
+  the choice is float32 contiguous, both columns are the same path and it is timed once.
 * ``stream frame`` / ``stream state``: a streaming-estimator step with a new frame (encode
-  it once, decode the cached window) and one with a state update only (decode only).
+  it once, decode the cached window) and one with a state update only (decode only), with
+  the chosen precision.
 * ``stream 200 Hz``: mean latency per prediction in the rig's stream, one frame per 20/3
   state updates (30 Hz camera, 200 Hz state); its rate is the prediction rate.
 
-The accuracy cost of bfloat16 is measured as the relative error of the force against
-float32 on the same inputs. Run: ``.venv/bin/python benchmarks/bench_models.py [--passes 20]``
+The accuracy cost of a 16-bit choice is measured as the relative error of the force against
+float32 on the same inputs. Run:
+``.venv/bin/python benchmarks/bench_models.py [--passes 20] [--precision auto] [--models cnn vit]``
 """
 
 from __future__ import annotations
@@ -31,7 +37,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import nn
 
-from dafoes_ros.learning.inference import StreamingEstimator
+from dafoes_ros.learning.inference.precision import PRECISIONS, Precision, choose
+from dafoes_ros.learning.inference.streaming import StreamingEstimator
 from dafoes_ros.learning.models import ForceModel, ModelConfig, build_model, list_models, parameter_count
 from dafoes_ros.learning.models.blocks import DenseBlock
 
@@ -101,69 +108,74 @@ class ReferenceStructure(nn.Module):
         return self.fc(x[:, -1])
 
 
-def bf16_error(model: ForceModel) -> float:
-    """Relative force error of the bfloat16 channels-last encoder against float32, same inputs."""
+def precise_copy(model: ForceModel, precision: Precision) -> ForceModel:
+    """A copy of ``model`` with its encoder in ``precision``."""
+    return precision.apply(copy.deepcopy(model))
+
+
+def precision_error(model: ForceModel, precision: Precision) -> float:
+    """Relative force error of the encoder in ``precision`` against float32, same inputs."""
     g = torch.Generator().manual_seed(0)
     c = model.config
     images = torch.randn(4, c.window, 3, SIZE, SIZE, generator=g)
     states = torch.randn(4, c.window, c.state_dim, generator=g)
     with torch.inference_mode():
         ref = model(images, states)
-        fast = fast_copy(model)
-        got = fast.decode(fast.encode(images.to(torch.bfloat16)).float(), states)
+        fast = precise_copy(model, precision)
+        got = fast.decode(fast.encode(images.to(precision.dtype)).float(), states)
     return float((got - ref).norm() / ref.norm())
 
 
-def fast_copy(model: ForceModel) -> ForceModel:
-    """A copy of ``model`` with its encoder in bfloat16 and channels-last."""
-    fast = copy.deepcopy(model)
-    fast.encoder.to(torch.bfloat16)
-    fast.set_channels_last(True)
-    return fast
-
-
-def time_model(model: ForceModel, passes: int) -> dict[str, float]:
-    """ms of: the reference structure, forward (fp32, bf16+cl), streaming steps, 200 Hz mix."""
+def time_model(model: ForceModel, passes: int, precision: Precision) -> dict[str, float]:
+    """ms of: the reference structure, forward (fp32, chosen), streaming steps (chosen), 200 Hz mix."""
     c = model.config
     images = torch.randn(1, c.window, 3, SIZE, SIZE)
     states = torch.randn(1, c.window, c.state_dim)
     reference = ReferenceStructure(model).eval()
-    fast = fast_copy(model)
-    fast_images = images.to(torch.bfloat16)
-    est = StreamingEstimator(copy.deepcopy(model), encoder_dtype=torch.bfloat16, channels_last=True)
+    fns: dict[str, Callable[[], object]] = {
+        'reference': lambda: reference(images, states),
+        'forward': lambda: model(images, states),
+    }
+    if not precision.same_path(Precision()):
+        fast = precise_copy(model, precision)
+        fast_images = images.to(precision.dtype)
+        fns['forward_chosen'] = lambda: fast.decode(fast.encode(fast_images).float(), states)
+    est = StreamingEstimator(
+        copy.deepcopy(model), encoder_dtype=precision.dtype, channels_last=precision.channels_last
+    )
     frame, state = torch.randn(3, SIZE, SIZE), torch.randn(c.state_dim)
     for _ in range(c.window):
         est.step(frame, state)
+    fns['frame'] = lambda: est.step(frame, state)
+    fns['state'] = lambda: est.step(None, state)
     with torch.inference_mode():
-        out = interleaved_ms(
-            {
-                'reference': lambda: reference(images, states),
-                'forward': lambda: model(images, states),
-                'forward_fast': lambda: fast.decode(fast.encode(fast_images).float(), states),
-                'frame': lambda: est.step(frame, state),
-                'state': lambda: est.step(None, state),
-            },
-            passes,
-            repeats={'state': 20},
-        )
+        out = interleaved_ms(fns, passes, repeats={'state': 20})
+    out.setdefault('forward_chosen', out['forward'])
     out['mixed'] = (out['frame'] + (STATES_PER_FRAME - 1) * out['state']) / STATES_PER_FRAME
     return out
 
 
-def run(passes: int) -> None:
+def pick(model: ForceModel, requested: str, passes: int) -> Precision:
+    """The encoder precision for this CPU (``choose`` on a copy: the timed model stays float32)."""
+    return choose(copy.deepcopy(model), 'cpu', requested, passes=max(2, min(passes, 5)))
+
+
+def run(passes: int, requested: str = 'auto', models: list[str] | None = None) -> None:
     torch.set_num_threads(2)
     torch.manual_seed(0)
     print(
         f'torch {torch.__version__}, {torch.get_num_threads()} threads, batch 1, {SIZE} x {SIZE}, '
         f'median of {passes} interleaved passes (ms);\n'
-        'ref struct = the reference forward structure, same run\n'
+        'ref struct = the reference forward structure, same run; '
+        f'fwd chosen / st.* = the encoder in the precision chosen by --precision {requested}\n'
     )
     print(
-        f"{'model':<5} {'params':>8} {'ref struct':>10} {'forward':>8} {'bf16+cl':>8} "
-        f"{'st.frame':>8} {'st.state':>8} {'st.200Hz':>8} {'x ref':>7} {'bf16 err':>8}"
+        f"{'model':<5} {'params':>8} {'ref struct':>10} {'forward':>8} {'fwd chosen':>10} "
+        f"{'st.frame':>8} {'st.state':>8} {'st.200Hz':>8} {'x ref':>7} {'err':>8}"
     )
     summary = []
-    for name in list_models():
+    chosen: dict[str, Precision] = {}
+    for name in models or list_models():
         model = build_model(ModelConfig(name=name)).eval()
         params = parameter_count(model) / 1e6
         if not model.config.uses_images:
@@ -173,44 +185,57 @@ def run(passes: int) -> None:
             forward = timed['forward']
             print(f'{name:<5} {params:>7.2f}M {REFERENCE_MS[name]:>9.1f}* {forward:>8.2f}')
             continue
-        t = time_model(model, passes)
-        err = bf16_error(model)
+        precision = chosen[name] = pick(model, requested, passes)
+        t = time_model(model, passes, precision)
+        err = precision_error(model, precision) if precision.dtype != torch.float32 else 0.0
         speedup = t['reference'] / t['mixed']
         summary.append((name, t, speedup))
         print(
             f'{name:<5} {params:>7.2f}M {t["reference"]:>10.1f} {t["forward"]:>8.1f} '
-            f'{t["forward_fast"]:>8.1f} {t["frame"]:>8.1f} {t["state"]:>8.3f} {t["mixed"]:>8.1f} '
+            f'{t["forward_chosen"]:>10.1f} {t["frame"]:>8.1f} {t["state"]:>8.3f} {t["mixed"]:>8.1f} '
             f'{speedup:>6.1f}x {err:>8.4f}'
         )
     print(
         '\n* FC: the reference figure from PAPER.md (its FC is 54-500-1000-1000-500-50-3, this one '
         "the paper's 54-84-180-50-3 MLP)"
     )
+    print('\nencoder precision (used for fwd chosen and the streaming figures):')
+    for name, precision in chosen.items():
+        print(f'  {name}: {precision}')
     print('\nprediction rates (Hz) and targets:')
     for name, t, speedup in summary:
         ref_hz = 1e3 / t['reference']
+        path = f'{chosen[name].name} {chosen[name].layout}'
         if name in ('rcnn', 'rvit'):
             verdict = 'met' if speedup >= 10 else 'NOT met'
             print(
-                f'  {name}: reference {ref_hz:.1f} Hz; streaming {1e3 / t["mixed"]:.1f} Hz '
+                f'  {name}: reference {ref_hz:.1f} Hz; streaming ({path}) {1e3 / t["mixed"]:.1f} Hz '
                 f'in the 200 Hz stream ({speedup:.1f}x, target 10x: {verdict}); '
                 f'a frame step alone {1e3 / t["frame"]:.1f} Hz '
                 f'({t["reference"] / t["frame"]:.1f}x); a state step alone {1e3 / t["state"]:.0f} Hz'
             )
         else:
-            best = min(t['forward'], t['forward_fast'])
+            best = min(t['forward'], t['forward_chosen'])
             verdict = 'met' if best <= t['reference'] else 'NOT met'
+            slower = t['forward_chosen'] > t['forward'] * 1.05
+            note = '; the chosen path is SLOWER than float32 here' if slower else ''
             print(
                 f'  {name}: reference {ref_hz:.1f} Hz; forward {1e3 / t["forward"]:.1f} Hz fp32, '
-                f'{1e3 / t["forward_fast"]:.1f} Hz bf16+cl (no slower: {verdict}); '
-                f'streaming {1e3 / t["mixed"]:.1f} Hz in the 200 Hz stream'
+                f'{1e3 / t["forward_chosen"]:.1f} Hz {path} (no slower: {verdict}){note}; '
+                f'streaming ({path}) {1e3 / t["mixed"]:.1f} Hz in the 200 Hz stream'
             )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--passes', type=int, default=20, help='timed passes per figure (median)')
-    run(parser.parse_args().passes)
+    parser.add_argument(
+        '--precision', choices=PRECISIONS, default='auto',
+        help='encoder precision for the chosen and streaming figures (default: auto, detected)',
+    )
+    parser.add_argument('--models', nargs='+', choices=list_models(), help='a subset of the models')
+    args = parser.parse_args()
+    run(args.passes, args.precision, args.models)
 
 
 if __name__ == '__main__':

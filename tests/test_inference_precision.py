@@ -232,6 +232,16 @@ def test_measure_does_not_round_the_weights() -> None:
         torch.testing.assert_close(value, before[key], rtol=0, atol=0)
 
 
+def test_default_candidates_try_bf16_on_any_cpu(capabilities) -> None:
+    capabilities()
+    assert [path(c) for c in prec.default_candidates('cpu', tiny('cnn'))] == [FP32, BF16_CL]
+    capabilities('avx512_bf16')
+    got = [path(c) for c in prec.default_candidates('cpu', tiny('cnn'))]
+    assert got == [FP32, BF16_CL, (torch.bfloat16, False)]
+    vit = [path(c) for c in prec.default_candidates('cpu', tiny('vit'))]
+    assert vit == [FP32, (torch.bfloat16, False), BF16_CL]
+
+
 def test_choose_measure_times_the_forced_layout(capabilities) -> None:
     capabilities('amx_bf16')
     model = tiny('cnn')

@@ -220,9 +220,17 @@ def detect(
 def default_candidates(
     device: str | torch.device | None = None, model: ForceModel | None = None
 ) -> list[Precision]:
-    """What ``measure`` times by default: float32 contiguous, the detected choice, its other layout."""
-    found = detect(device, model)
+    """What ``measure`` times by default.
+
+    float32 contiguous; on a CPU, bfloat16 in the encoder's layout even where ``detect`` sees
+    no native support (the measurement is there to catch a wrong detection); the detected
+    16-bit choice and its other layout.
+    """
+    dev = _device(device, model)
+    found = detect(dev, model)
     out = [Precision(reason='baseline')]
+    if dev.type == 'cpu':
+        out.append(Precision(torch.bfloat16, convolutional(model)))
     if found.dtype != torch.float32:
         out.append(found)
         out.append(dataclasses.replace(found, channels_last=not found.channels_last))
