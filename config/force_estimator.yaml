@@ -4,10 +4,14 @@ force_estimator:
     checkpoint: models/rvit.pt           # written by `dafoes train`; required
     device: auto                         # auto (cuda when available) | cpu | cuda
     cpu_threads: 1                       # torch CPU threads; more spin idle cores between states (0: torch's default)
+    encoder: thread                      # thread: frames encoded on a worker, newest wins | inline (deterministic)
+    encoder_latency_ms: 0.0              # inline only: modelled encoder time on the host clock
     frame_id: forceps_tip                # the estimate is in forceps-tip axes, like the labels
     image_width: 0                       # expected camera frame size; 0 = any
     image_height: 0
     frame_timeout_s: 0.2                 # last frame older than this: no estimate, window restarts
+    base_frame: elfin_base_link          # camera pose looked up from here (tool-tip zoom)
+    calibration_timeout_s: 5.0           # a tool-tip-zoom checkpoint stops without calibration by then
     feedback_enabled: false              # publish the force to render on the Touch X
     feedback_frame_id: touch_x_base      # the touch_x_bridge frame
     watchdog_period_s: 0.01              # zero feedback this often while the estimate is stale
@@ -18,6 +22,8 @@ force_estimator:
       force: /force/estimated
       feedback: /haptic/force_feedback
       diagnostics: /diagnostics
+      camera_info: /camera/color/camera_info
+      tf_static: /tf_static
     feedback:
       leader_to_follower_rpy: [0.0, 0.0, 0.0]   # must equal teleop's mapping.leader_to_follower_rpy
       force_frame: tip                   # tip: rotated to the base frame by the tip pose | base

@@ -78,7 +78,8 @@ def rig(checkpoint: Path, **params: Any) -> tuple[InProcessHost, ForceEstimator,
     host = InProcessHost()
     host.add_node(SyntheticSourceNode, parameters=SOURCE)
     relay = host.add_node(Relay)
-    node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), **params})
+    node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), 'encoder': 'inline',
+                                                     **params})
     return host, node, relay
 
 
@@ -197,13 +198,13 @@ def test_bad_frames_are_dropped_counted_and_logged(
         for _ in range(2):
             relay.publish('image', image_message(relay, **fields))
             host.spin_once()
-    assert node.counts['bad_frames'] == 2 and node._frame is None
+    assert node.counts['bad_frames'] == 2 and node.counts['frames_accepted'] == 0
     assert len(caplog.records) == 1  # logged once per second per kind, every one counted
     assert caplog.records[0].getMessage().startswith(topics.CAMERA_IMAGE)
     assert re.search(match, caplog.records[0].getMessage())
     relay.publish('image', image_message(relay))
     host.spin_once()
-    assert node.counts['bad_frames'] == 2 and node._frame is not None  # a good frame is kept
+    assert node.counts['bad_frames'] == 2 and node.counts['frames_accepted'] == 1  # a good frame is kept
 
 
 def test_bad_state_is_dropped_counted_and_the_window_restarts(checkpoint: Path) -> None:
@@ -235,7 +236,11 @@ def test_diagnostics_report_counts_latency_and_feedback_limits(checkpoint: Path)
     assert int(values['states_received']) == sent_before['state'] > 190
     assert int(values['frames_received']) == sent_before['image'] > 28
     assert int(values['estimates']) > 150 and int(values['feedback_clamped']) > 0
-    assert 0 < float(values['latency_ms_mean']) <= float(values['latency_ms_max'])
+    assert 0 < float(values['state_callback_ms_mean']) <= float(values['state_callback_ms_max'])
+    assert 0 < float(values['encode_ms_mean']) <= float(values['encode_ms_max'])
+    assert values['encoder'] == 'inline'
+    assert 0 < float(values['frame_age_ms_mean']) <= 1000 / 30 + 5  # the newest frame, from 30 Hz
+    assert float(values['frame_to_estimate_ms_max']) <= 5 + 1e-6  # the next 200 Hz state takes it
 
 
 def test_config_file_holds_the_defaults_and_loads(checkpoint: Path) -> None:

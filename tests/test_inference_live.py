@@ -52,17 +52,15 @@ def test_live_estimator_matches_the_pipeline_by_hand(tmp_path: Path) -> None:
         got = live.step(stamp, s26, frame)
         s = stats.normalize_state(stream.push(stamp, s26))
         s[OCCLUDED] = 0.0
-        if frame is not None:
+        if frame is not None:  # a slot keeps its frame's state; the newest takes the current one
             frames.append(preprocess_image(frame, visual))
             states.append(s)
-        elif states:
-            states[-1] = s
         if len(frames) < 5:
             assert got is None
             continue
         with torch.no_grad():
             expected = live.model(torch.stack(frames[-5:])[None],
-                                  torch.from_numpy(np.stack(states[-5:])).float()[None])[0].numpy()
+                                  torch.from_numpy(np.stack([*states[-5:-1], s])).float()[None])[0].numpy()
         np.testing.assert_allclose(got, stats.denormalize_force(expected), rtol=1e-4, atol=1e-4)
         outputs += 1
     assert outputs > 20

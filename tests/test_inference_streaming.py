@@ -37,17 +37,15 @@ def test_streaming_equals_batch_forward(name: str) -> None:
         for k in range(3):  # one state with the frame, then two state-only updates (200 Hz vs 30 Hz)
             state = torch.randn(54, generator=g)
             out = estimator.step(frame if k == 0 else None, state)
-            if k == 0:
+            if k == 0:  # a slot keeps the state paired with its frame; the newest takes the current
                 slots_img.append(frame)
                 slots_state.append(state)
-            else:
-                slots_state[-1] = state
             if config.uses_images and i + 1 < window:
                 assert out is None
                 assert not estimator.ready
                 continue
             imgs = torch.stack(slots_img[-window:])[None] if config.uses_images else None
-            states = torch.stack(slots_state[-window:])[None]
+            states = torch.stack([*slots_state[-window:-1], state] if window > 1 else [state])[None]
             with torch.no_grad():
                 expected = model(imgs, states)[0]
             assert out is not None and out.shape == (3,)

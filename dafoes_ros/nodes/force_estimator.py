@@ -2,24 +2,37 @@
 
 Loads ``checkpoint`` (:class:`~dafoes_ros.learning.inference.LiveForceEstimator`: weights
 only, version checked; a missing or incompatible file stops the node with the loader's
-:class:`~dafoes_ros.errors.ModelError`). Each ``sensor_msgs/Image`` on ``topics.image``
-(rgb8 or bgr8, of ``image_width`` x ``image_height`` when those are set; not subscribed for a
-state-only model) is kept until the next state; a frame replaced before any state took it is
-counted ``frames_superseded``.
-Each ``dafoes_msgs/RigState`` on ``topics.state`` steps the estimator with the kept frame,
-if any, and publishes the force (N, forceps-tip frame ``frame_id``) on ``topics.force`` as a
+:class:`~dafoes_ros.errors.ModelError`) and applies its training pipeline exactly (see
+there: the state generalization and occlusion, the visual pipeline, the pairing of frames
+and states).
+
+Frames (``sensor_msgs/Image`` on ``topics.image``, rgb8 or bgr8, of ``image_width`` x
+``image_height`` when those are set; not subscribed for a state-only model) never wait on
+the state path: ``encoder: thread`` encodes them on a worker thread, newest frame wins (a
+frame replaced before its turn is counted ``frames_superseded``); ``encoder: inline``
+encodes them in the frame callback and releases each ``encoder_latency_ms`` after it
+arrived on the host clock (deterministic on the in-process host's simulated clock).
+
+Each ``dafoes_msgs/RigState`` on ``topics.state`` takes the frames encoded so far and
+publishes the force (N, forceps-tip frame ``frame_id``) on ``topics.force`` as a
 ``geometry_msgs/WrenchStamped`` stamped with the state's stamp: one per state once the
 window of frames is full (before that ``warming_up``). States arriving while the last frame
 is older than ``frame_timeout_s`` (camera lost) publish nothing (``stale_frames``) and restart
 the window. A bad frame or state is dropped, counted and logged (at most once per second
 per kind), never silently used.
 
+A checkpoint whose pipeline zooms towards the tool tip needs the camera calibration: the
+intrinsics from ``topics.camera_info`` and the pose ``base_frame`` -> the camera's frame
+from ``topics.tf_static`` (latched, as the camera node publishes it); without both after
+``calibration_timeout_s`` the node stops with a clear error.
+
 With ``feedback_enabled`` each estimate also goes through
 :class:`~dafoes_ros.core.haptic_feedback.HapticFeedback` (parameters ``feedback.*``) and the
 force to render is published on ``topics.feedback`` (haptic device frame
 ``feedback_frame_id``); every ``watchdog_period_s`` a zero is published while the estimate
-is stale. Counters, inference latency (wall clock, ms) and the feedback limits go to
-``/diagnostics``.
+is stale. Counters, the state-callback time, the encoder time, the age of the newest frame
+used and the frame-to-estimate latency (ms; wall clock for the first two, host clock for
+the others) and the feedback limits go to ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -34,10 +47,12 @@ import torch
 
 from dafoes_ros.core.haptic_feedback import HapticFeedback, HapticFeedbackConfig
 from dafoes_ros.core.kinematics import as_se3
+from dafoes_ros.core.kinematics.static_tree import StaticTree, add_transforms, static_transform
 from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
 from dafoes_ros.errors import DafoesError, ModelError, ParameterError
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.learning.inference import LiveForceEstimator
+from dafoes_ros.learning.inference.frame_encoder import ENCODERS, InlineEncoder, ThreadedEncoder
 from dafoes_ros.msgs import ns_to_stamp, stamp_to_ns
 from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.device_node import require_positive
@@ -66,6 +81,8 @@ class ForceEstimatorTopics:
     force: str = topics.FORCE_ESTIMATED
     feedback: str = topics.HAPTIC_FEEDBACK
     diagnostics: str = topics.DIAGNOSTICS
+    camera_info: str = topics.CAMERA_INFO
+    tf_static: str = topics.TF_STATIC
 
 
 @dataclass
@@ -78,10 +95,17 @@ class ForceEstimatorConfig:
     #: more, OpenMP's idle workers spin between the 5 ms state updates (measured here: 6 ms of
     #: CPU per step with 2 threads). 0: torch's default (one per core).
     cpu_threads: int = 1
+    #: 'thread' (a worker thread, newest frame wins) or 'inline' (in the frame callback).
+    encoder: str = 'thread'
+    #: inline only: the encoder's modelled time, after which a frame's feature is released.
+    encoder_latency_ms: float = 0.0
     frame_id: str = 'forceps_tip'
     image_width: int = 0
     image_height: int = 0
     frame_timeout_s: float = 0.2
+    #: The robot base frame the camera pose is looked up in (tool-tip zoom).
+    base_frame: str = 'elfin_base_link'
+    calibration_timeout_s: float = 5.0
     feedback_enabled: bool = False
     feedback_frame_id: str = 'touch_x_base'
     watchdog_period_s: float = 0.01
@@ -128,6 +152,27 @@ def rgb_frame(msg: Any, where: str, width: int = 0, height: int = 0) -> np.ndarr
     return pixels if encoding == 'rgb8' else np.ascontiguousarray(pixels[..., ::-1])
 
 
+class Timings:
+    """Samples (ms) of the quantities reported on ``/diagnostics``, cleared at each report."""
+
+    def __init__(self) -> None:
+        self.samples: dict[str, list[float]] = {}
+
+    def add(self, name: str, value_ms: float) -> None:
+        self.samples.setdefault(name, []).append(value_ms)
+
+    def report(self) -> dict[str, str]:
+        """``<name>_mean``, ``_p99`` and ``_max`` of each quantity since the last report."""
+        out: dict[str, str] = {}
+        for name, values in self.samples.items():
+            if values:
+                out[f'{name}_mean'] = f'{np.mean(values):.3f}'
+                out[f'{name}_p99'] = f'{np.percentile(values, 99):.3f}'
+                out[f'{name}_max'] = f'{np.max(values):.3f}'
+        self.samples.clear()
+        return out
+
+
 class ForceEstimator(Node):
     """The live force estimation node (see the module docstring)."""
 
@@ -141,11 +186,17 @@ class ForceEstimator(Node):
             frame_timeout_s=cfg.frame_timeout_s,
             watchdog_period_s=cfg.watchdog_period_s,
             diagnostics_period_s=cfg.diagnostics_period_s,
+            calibration_timeout_s=cfg.calibration_timeout_s,
         )
         if cfg.image_width < 0 or cfg.image_height < 0:
             raise ParameterError(f'node {ctx.name!r}: parameters image_width, image_height must be >= 0')
         if not cfg.checkpoint:
             raise ParameterError(f'node {ctx.name!r}: parameter checkpoint (a .pt file) is required')
+        if cfg.encoder not in ENCODERS:
+            raise ParameterError(f'node {ctx.name!r}: parameter encoder must be one of {ENCODERS}, '
+                                 f'got {cfg.encoder!r}')
+        if cfg.encoder_latency_ms < 0:
+            raise ParameterError(f'node {ctx.name!r}: parameter encoder_latency_ms must be >= 0')
         self.device = select_device(ctx.name, cfg.device)
         if cfg.cpu_threads < 0:
             raise ParameterError(
@@ -158,9 +209,9 @@ class ForceEstimator(Node):
         except ModelError as exc:
             raise ModelError(f'node {ctx.name!r}: parameter checkpoint: {exc}') from None
         self.counts: Counter[str] = Counter()
-        self.latency_ms: list[float] = []
-        self._frame: np.ndarray | None = None
+        self.timings = Timings()
         self._frame_ns: int | None = None
+        self._first_use: list[int] = []
         self._last_error = ''
         self._last_log_ns: dict[str, int] = {}
         names = cfg.topics
@@ -171,53 +222,140 @@ class ForceEstimator(Node):
             self._feedback_pub = pub = ctx.create_publisher(WRENCH_TYPE, names.feedback, depth=1)
             ctx.create_timer(cfg.watchdog_period_s, lambda: self._watchdog(pub))
         self._diag_pub = ctx.create_publisher('diagnostic_msgs/msg/DiagnosticArray', names.diagnostics)
+        self.encoder: InlineEncoder | ThreadedEncoder
+        if cfg.encoder == 'thread':
+            self.encoder = ThreadedEncoder(self.estimator.encode_frame, self.device)
+        else:
+            self.encoder = InlineEncoder(self.estimator.encode_frame, round(cfg.encoder_latency_ms * 1e6))
+        ctx.add_on_shutdown(self.encoder.close)
+        self._static: StaticTree = {}
+        self._camera_info: tuple[np.ndarray, str] | None = None
+        if self.estimator.needs_camera:
+            ctx.create_subscription('sensor_msgs/msg/CameraInfo', names.camera_info, self._on_camera_info,
+                                    depth=1)
+            ctx.create_subscription('tf2_msgs/msg/TFMessage', names.tf_static, self._on_tf_static,
+                                    latched=True)
+            self._calibration_timer = ctx.create_timer(cfg.calibration_timeout_s, self._check_calibration)
         if self.estimator.uses_images:
             ctx.create_subscription('sensor_msgs/msg/Image', names.image, self._on_image, depth=1)
         ctx.create_subscription('dafoes_msgs/msg/RigState', names.state, self._on_state)
         ctx.create_timer(cfg.diagnostics_period_s, self.publish_diagnostics)
-        ctx.logger.info('%s: %s model from %s on %s, feedback %s', ctx.name, self.estimator.model.config.name,
-                        cfg.checkpoint, self.device, 'on' if cfg.feedback_enabled else 'off')
+        ctx.logger.info('%s: %s model from %s on %s, encoder %s, feedback %s', ctx.name,
+                        self.estimator.model.config.name, cfg.checkpoint, self.device, cfg.encoder,
+                        'on' if cfg.feedback_enabled else 'off')
+
+    # -- calibration ---------------------------------------------------------------------
+    def _on_camera_info(self, msg: Any) -> None:
+        self._camera_info = (np.asarray(msg.k, dtype=np.float64).reshape(3, 3), str(msg.header.frame_id))
+        self._calibrate()
+
+    def _on_tf_static(self, msg: Any) -> None:
+        add_transforms(self._static, msg.transforms)
+        self._calibrate()
+
+    def _calibrate(self) -> None:
+        if self._camera_info is None or not self._static:
+            return
+        k, camera = self._camera_info
+        try:
+            t = static_transform(self._static, self.config.base_frame, camera)
+        except DafoesError as exc:
+            self._reject('bad_calibration', ModelError(f'{self.config.topics.tf_static}: {exc}'))
+            return
+        known = self.estimator.t_base_camera
+        if t is not None and (known is None or not np.array_equal(t, known)):
+            self.estimator.set_camera(k, t)
+            self.ctx.logger.info('%s: camera calibration %s -> %s received: tool-tip zoom on', self.ctx.name,
+                                 self.config.base_frame, camera)
+
+    def _check_calibration(self) -> None:
+        self._calibration_timer.cancel()
+        if self.estimator.camera_k is not None:
+            return
+        cfg = self.config
+        missing = [f'the intrinsics on {cfg.topics.camera_info}'] if self._camera_info is None else []
+        if self._camera_info is None or not self._static:
+            missing.append(f'the static transforms on {cfg.topics.tf_static}')
+        else:
+            missing.append(f'a static transform {cfg.base_frame} -> {self._camera_info[1]} on '
+                           f'{cfg.topics.tf_static} (it has {sorted(self._static)})')
+        raise ModelError(
+            f'node {self.ctx.name!r}: checkpoint {cfg.checkpoint} zooms towards the tool tip '
+            f'(image_pipeline zoom {self.estimator.visual.zoom}, zoom_center tool_tip) and needs the camera '
+            f'calibration; after calibration_timeout_s = {cfg.calibration_timeout_s} s it has not received '
+            + ' nor '.join(missing)
+        )
 
     # -- inputs ------------------------------------------------------------------------
     def _on_image(self, msg: Any) -> None:
         self.counts['frames_received'] += 1
+        now = self.ctx.now_ns()
+        cfg = self.config
         try:
-            cfg = self.config
             frame = rgb_frame(msg, cfg.topics.image, cfg.image_width, cfg.image_height)
         except ImageError as exc:
             self._reject('bad_frames', exc)
             return
-        if self._frame is not None:
-            self.counts['frames_superseded'] += 1
-        self._frame = frame
-        self._frame_ns = self.ctx.now_ns()
+        frame_ns = stamp_to_ns(msg.header.stamp) or now
+        try:
+            center = self.estimator.zoom_center(frame_ns)
+        except ModelError as exc:
+            kind = 'frames_uncalibrated' if self.estimator.camera_k is None else 'frames_before_state'
+            self._reject(kind, ModelError(f'{cfg.topics.image} frame at {frame_ns} ns: {exc}'))
+            return
+        self._frame_ns = now
+        self.counts['frames_accepted'] += 1
+        self.encoder.submit(frame, center, frame_ns, now)
 
     def _on_state(self, msg: Any) -> None:
+        start = time.perf_counter()
         self.counts['states_received'] += 1
         now = self.ctx.now_ns()
         if self.estimator.uses_images and self._frame_too_old(now):
             self.counts['stale_frames' if self._frame_ns is not None else 'no_frames'] += 1
+            self.encoder.take(now)
             self.estimator.reset()
+            self._first_use.clear()
             return
+        self._take_frames(now)
         stamp_ns = stamp_to_ns(msg.header.stamp)
         state = rig_state_vector(msg)
-        frame, self._frame = self._frame, None
-        start = time.perf_counter()
         try:
-            force = self.estimator.step(stamp_ns, state, frame)
+            self.estimator.update_state(stamp_ns, state)
+            force = self.estimator.estimate()
         except ModelError as exc:
             self.estimator.reset()
             self._reject('bad_states', ModelError(f'{self.config.topics.state}: {exc}'))
             return
-        self.latency_ms.append((time.perf_counter() - start) * 1e3)
         if force is None:
             self.counts['warming_up'] += 1
+            self._first_use.clear()  # frames filling the window: no estimate to measure them by
+            self.timings.add('state_callback_ms', (time.perf_counter() - start) * 1e3)
             return
         self._publish(self._force_pub, msg.header.stamp, self.config.frame_id, force)
         self.counts['estimates'] += 1
         if self._feedback_pub is not None:
             command = self.feedback.update(now, stamp_ns, force, as_se3(state[:7], 'robot_pose').rotation)
             self._publish(self._feedback_pub, msg.header.stamp, self.config.feedback_frame_id, command.force)
+        self.timings.add('state_callback_ms', (time.perf_counter() - start) * 1e3)
+        newest = self.estimator.newest_frame_ns
+        if newest is not None:
+            self.timings.add('frame_age_ms', (stamp_ns - newest) * 1e-6)
+        for received_ns in self._first_use:
+            self.timings.add('frame_to_estimate_ms', (now - received_ns) * 1e-6)
+        self._first_use.clear()
+
+    def _take_frames(self, now_ns: int) -> None:
+        """Add the frames encoded since the last state to the window."""
+        for done in self.encoder.take(now_ns):
+            if done.error is not None:
+                where = f'{self.config.topics.image} frame at {done.frame_ns} ns'
+                self._reject('bad_frames', ModelError(f'{where}: {done.error}'))
+                continue
+            self.timings.add('encode_ms', done.encode_ms)
+            assert done.feature is not None
+            if self.estimator.add_frame(done.frame_ns, done.feature):
+                self._first_use.append(done.received_ns)
 
     def _frame_too_old(self, now_ns: int) -> bool:
         return self._frame_ns is None or now_ns - self._frame_ns > self.config.frame_timeout_s * 1e9
@@ -247,16 +385,18 @@ class ForceEstimator(Node):
             self.ctx.logger.error('%s (%d %s so far)', exc, self.counts[kind], kind)
 
     def diagnostics_values(self) -> dict[str, object]:
-        """Counters, feedback limits and inference latency since the last report."""
+        """Counters, feedback limits and timings since the last report."""
         c = self.counts
         values: dict[str, object] = dict(c)
+        values['frames_superseded'] = self.encoder.superseded
+        values.update({k: v for k, v in self.estimator.counts.items() if v})
         values['states_dropped'] = c['bad_states'] + c['stale_frames'] + c['no_frames']
-        values['frames_dropped'] = c['bad_frames'] + c['frames_superseded']
+        values['frames_dropped'] = (c['bad_frames'] + c['frames_uncalibrated'] + c['frames_before_state']
+                                    + self.encoder.superseded + sum(self.estimator.counts.values()))
+        values['encoder'] = self.config.encoder
         if self._feedback_pub is not None:
             values.update({f'feedback_{k}': v for k, v in self.feedback.counts.items()})
-        if self.latency_ms:
-            values['latency_ms_mean'] = f'{np.mean(self.latency_ms):.3f}'
-            values['latency_ms_max'] = f'{np.max(self.latency_ms):.3f}'
+        values.update(self.timings.report())
         if self._last_error:
             values['last_error'] = self._last_error
         return values
@@ -264,7 +404,6 @@ class ForceEstimator(Node):
     def publish_diagnostics(self) -> None:
         """Publish the counters on ``/diagnostics``: WARN while no estimate, ERROR after bad input."""
         values = self.diagnostics_values()
-        self.latency_ms.clear()
         if self._last_error:
             level, text = Level.ERROR, self._last_error
         elif not self.counts['estimates']:

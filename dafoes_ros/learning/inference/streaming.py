@@ -1,11 +1,14 @@
 """Streaming inference: encode each new frame once, predict at every state update.
 
 The estimator keeps a window of the last ``window`` slots, one per camera frame, each
-holding that frame's encoder feature and a state. A new frame pushes a slot (its feature,
-computed once, and the state given with it); a state update without a frame replaces the
-state of the newest slot. Every step then runs only the decoder over the cached window,
-so between frames (200 Hz state, 30 Hz camera) a prediction costs the decoder alone.
-The output equals ``model(images, states)`` on the same window.
+holding that frame's encoder feature and the state paired with it (as a training sample
+pairs each frame with its labelled state row). :meth:`encode` is separate from the window
+so that frames can be encoded elsewhere (a worker thread, a CUDA stream) while the state
+path goes on; :meth:`push` adds an encoded frame with its state; :meth:`predict` runs only
+the decoder over the cached window, the newest slot's state replaced by the current one,
+so between frames (200 Hz state, 30 Hz camera) a prediction costs the decoder alone. At
+the state a frame is paired with, the output equals ``model(images, states)`` on the same
+window.
 """
 
 from __future__ import annotations
@@ -62,14 +65,31 @@ class StreamingEstimator:
         """Whether the window is full (FC is always ready)."""
         return not self.config.uses_images or self._frames >= self.window
 
-    def _state_tensor(self, state: torch.Tensor) -> torch.Tensor:
+    def state_tensor(self, state: torch.Tensor) -> torch.Tensor:
+        """A normalized state [S] checked and on the device.
+
+        Raises:
+            ModelError: Wrong shape or NaN/infinite values.
+
+        """
         s = torch.as_tensor(state, dtype=torch.float32)
         if s.shape != (self.config.state_dim,):
             raise ModelError(f'state must have shape [{self.config.state_dim}], got {list(s.shape)}')
         check_finite(s, 'state')
         return s.to(self.device)
 
-    def _encode(self, image: torch.Tensor) -> torch.Tensor:
+    @torch.inference_mode()
+    def encode(self, image: torch.Tensor) -> torch.Tensor:
+        """A preprocessed frame [3, H, W] -> its feature [1, 1, F] (float32); touches no window.
+
+        Safe to call from another thread than :meth:`push` / :meth:`predict`.
+
+        Raises:
+            ModelError: A model without encoder, a wrong shape, or NaN/infinite values.
+
+        """
+        if not self.config.uses_images:
+            raise ModelError(f'{self.config.name}: this model takes no images')
         img = torch.as_tensor(image, dtype=torch.float32)
         size = self.config.image_size
         if img.shape != (3, size, size):
@@ -77,27 +97,38 @@ class StreamingEstimator:
         check_finite(img, 'image')
         return self.model.encode(img.to(self.device, self.dtype)[None, None]).float()
 
-    @torch.inference_mode()
-    def step(self, image: torch.Tensor | None, state: torch.Tensor) -> torch.Tensor | None:
-        """Take a new frame (or None) and the current state; return the force [3] or None.
+    def push(self, feature: torch.Tensor, state: torch.Tensor) -> None:
+        """Add an encoded frame (from :meth:`encode`) and the state paired with it."""
+        s = self.state_tensor(state)
+        feature = feature.to(self.device)
+        if self._features is None:
+            self._features = feature.new_zeros(1, self.window, feature.shape[-1])
+        self._features = torch.cat([self._features[:, 1:], feature], dim=1)
+        self._states = torch.cat([self._states[:, 1:], s[None, None]], dim=1)
+        self._frames += 1
 
-        ``image`` is a preprocessed frame [3, H, W], ``state`` a normalized state [S]. Returns
-        None until the window holds ``window`` frames. FC ignores images.
+    @torch.inference_mode()
+    def predict(self, state: torch.Tensor) -> torch.Tensor | None:
+        """The force [3] for the current normalized state [S]; None until the window is full.
+
+        The newest slot takes ``state`` for this prediction; the slots keep their own states.
+        """
+        s = self.state_tensor(state)
+        if not self.ready:
+            return None
+        states = torch.cat([self._states[:, :-1], s[None, None]], dim=1)
+        return self.model.decode(self._features, states)[0].float()
+
+    def step(self, image: torch.Tensor | None, state: torch.Tensor) -> torch.Tensor | None:
+        """:meth:`encode` + :meth:`push` the new frame (or None), then :meth:`predict` (in one call).
+
+        ``image`` is a preprocessed frame [3, H, W], ``state`` a normalized state [S]. FC ignores
+        images.
 
         Raises:
             ModelError: On a wrong image or state shape, or NaN/infinite values.
 
         """
-        s = self._state_tensor(state)
         if image is not None and self.config.uses_images:
-            feature = self._encode(image)
-            if self._features is None:
-                self._features = feature.new_zeros(1, self.window, feature.shape[-1])
-            self._features = torch.cat([self._features[:, 1:], feature], dim=1)
-            self._states = torch.cat([self._states[:, 1:], s[None, None]], dim=1)
-            self._frames += 1
-        else:
-            self._states[0, -1] = s
-        if not self.ready:
-            return None
-        return self.model.decode(self._features, self._states)[0].float()
+            self.push(self.encode(image), state)
+        return self.predict(state)

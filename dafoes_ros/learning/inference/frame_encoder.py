@@ -1,0 +1,154 @@
+"""Where frames are encoded: inline on the caller (deterministic), or on a worker thread.
+
+Both take ``submit(image, center, frame_ns, received_ns)`` and hand back the finished work
+with ``take(now_ns)`` as :class:`EncodedFrame` records, so the state path only ever
+collects what is done and never waits for the encoder:
+
+- :class:`InlineEncoder` encodes in ``submit`` and releases the result ``latency_ns`` after
+  the frame was received, on the host's clock: with a simulated clock the encoder's cost
+  is modelled and runs stay exact (tests, replay as fast as possible);
+- :class:`ThreadedEncoder` encodes on one worker thread, newest frame wins: a frame that
+  arrives while another waits replaces it (counted), so the encoder never falls behind the
+  camera. Torch releases the GIL inside its kernels, so the state path runs while a frame
+  is encoded. On CUDA the worker encodes on its own stream and waits for it before it
+  hands the feature over.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from dafoes_ros.errors import DafoesError, ModelError
+
+#: (image, zoom centre) -> feature.
+EncodeFn = Callable[[np.ndarray, 'tuple[float, float] | None'], torch.Tensor]
+ENCODERS = ('thread', 'inline')
+
+
+@dataclass
+class EncodedFrame:
+    """One frame's encoding: its stamp, when it arrived, the feature or the error, the cost."""
+
+    frame_ns: int
+    received_ns: int
+    feature: torch.Tensor | None
+    error: DafoesError | None
+    encode_ms: float
+
+
+class InlineEncoder:
+    """Encodes in :meth:`submit`; the result is released ``latency_ns`` after reception."""
+
+    def __init__(self, encode: EncodeFn, latency_ns: int = 0) -> None:
+        self.encode = encode
+        self.latency_ns = int(latency_ns)
+        self.superseded = 0
+        self._done: list[EncodedFrame] = []
+
+    def submit(self, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
+               received_ns: int) -> None:
+        """Encode ``image`` now (a frame not yet released when a newer one comes is superseded)."""
+        kept = [d for d in self._done if d.received_ns + self.latency_ns <= received_ns]
+        self.superseded += len(self._done) - len(kept)
+        self._done = [*kept, _run(self.encode, image, center, frame_ns, received_ns)]
+
+    def take(self, now_ns: int) -> list[EncodedFrame]:
+        """The encodings released by ``now_ns``, oldest first."""
+        ready = [d for d in self._done if d.received_ns + self.latency_ns <= now_ns]
+        self._done = [d for d in self._done if d.received_ns + self.latency_ns > now_ns]
+        return ready
+
+    @property
+    def busy(self) -> bool:
+        """Whether a frame is still being encoded (never, inline)."""
+        return False
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
+class ThreadedEncoder:
+    """One worker thread; newest frame wins."""
+
+    def __init__(self, encode: EncodeFn, device: torch.device | str = 'cpu',
+                 name: str = 'frame-encoder') -> None:
+        self.encode = encode
+        self.superseded = 0
+        self._device = torch.device(device)
+        self._lock = threading.Condition()
+        self._job: tuple[np.ndarray, tuple[float, float] | None, int, int] | None = None
+        self._done: list[EncodedFrame] = []
+        self._working = False
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
+               received_ns: int) -> None:
+        """Queue ``image``; a frame still waiting is replaced (counted in ``superseded``)."""
+        with self._lock:
+            if self._job is not None:
+                self.superseded += 1
+            self._job = (image, center, frame_ns, received_ns)
+            self._lock.notify()
+
+    def take(self, now_ns: int) -> list[EncodedFrame]:
+        """The encodings finished so far, oldest first (``now_ns`` is not needed: real time)."""
+        with self._lock:
+            done, self._done = self._done, []
+        return done
+
+    @property
+    def busy(self) -> bool:
+        """Whether a frame is waiting or being encoded."""
+        with self._lock:
+            return self._working or self._job is not None
+
+    def close(self) -> None:
+        """Stop the worker after the frame it encodes; waits for it."""
+        with self._lock:
+            self._stop = True
+            self._lock.notify()
+        self._thread.join()
+
+    def _run(self) -> None:
+        stream = torch.cuda.Stream(self._device) if self._device.type == 'cuda' else None
+        while True:
+            with self._lock:
+                while self._job is None and not self._stop:
+                    self._lock.wait()
+                if self._stop:
+                    return
+                job, self._job = self._job, None
+                self._working = True
+            assert job is not None
+            try:
+                if stream is not None:
+                    with torch.cuda.stream(stream):
+                        result = _run(self.encode, *job)
+                    stream.synchronize()
+                else:
+                    result = _run(self.encode, *job)
+            except Exception as exc:  # handed to the state path: reported there, never lost
+                error = ModelError(f'frame encoder failed: {type(exc).__name__}: {exc}')
+                result = EncodedFrame(job[2], job[3], None, error, 0.0)
+            with self._lock:
+                self._done.append(result)
+                self._working = False
+
+
+def _run(encode: EncodeFn, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
+         received_ns: int) -> EncodedFrame:
+    """Encode one frame; a :class:`DafoesError` is returned with the record, never swallowed."""
+    start = time.perf_counter()
+    try:
+        feature, error = encode(image, center), None
+    except DafoesError as exc:
+        feature, error = None, exc
+    return EncodedFrame(frame_ns, received_ns, feature, error, (time.perf_counter() - start) * 1e3)
