@@ -5,20 +5,32 @@ Each clip runs the real nodes against the simulated devices and the phantom phys
 converted by ``bag2dataset``'s converter into ``OUT/scenes/``, with the ground truth
 (``sim_truth.csv``, ``sim.yaml``) added to each scene folder. Scene parameters come from
 ``--scene`` (YAML, see :mod:`dafoes_ros.sim.scene`); the options override a few of them.
+
+``--feedback --checkpoint CKPT`` closes the haptic loop (``force_estimator`` with the checkpoint
+-> ``touch_x_bridge`` -> the simulated Touch X, whose force pushes the operator's hand model;
+:mod:`dafoes_ros.sim.rig`): each clip is a feedback session, recorded with ``/force/estimated``
+and ``/haptic/force_feedback``, and unless ``--no-baseline`` the same clip (same seed) is also
+run without feedback into ``OUT/baseline/``. The loop's figures (contact-onset-to-rendered-force
+latency, the peak true contact force with and without feedback, the stability check of
+:mod:`dafoes_ros.sim.haptic_loop`) are printed and written to ``OUT/feedback_summary.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from dafoes_ros.recording.converter import ConvertConfig, convert_bag
+from dafoes_ros.sim.haptic_loop import MAX_REVERSALS, LoopMetrics, loop_metrics, rendered_arrays
 from dafoes_ros.sim.render import DOMAINS
-from dafoes_ros.sim.rig import Clip, simulate_clip, write_ground_truth
+from dafoes_ros.sim.rig import Clip, FeedbackOptions, simulate_clip, write_ground_truth
 from dafoes_ros.sim.scene import SceneConfig, SceneError, load_scene, validate
 
 
@@ -33,6 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--domain', choices=sorted(DOMAINS), help='visual domain (overrides camera.domain)')
     parser.add_argument('--seed', type=int, help='seed of the first clip (overrides seed)')
     parser.add_argument('--no-convert', action='store_true', help='record the bags only')
+    parser.add_argument(
+        '--feedback', action='store_true', help='close the haptic loop (needs --checkpoint; see above)'
+    )
+    parser.add_argument('--checkpoint', type=Path, help='force_estimator checkpoint of --feedback')
+    parser.add_argument(
+        '--no-baseline', action='store_true', help='with --feedback: skip the same clip without feedback'
+    )
 
 
 def scene_with_overrides(args: argparse.Namespace) -> SceneConfig:
@@ -56,18 +75,28 @@ def clip_name(scene: SceneConfig, index: int) -> str:
 
 
 def simulate(
-    scene: SceneConfig, clips: int, out: Path, *, convert: bool = True
+    scene: SceneConfig,
+    clips: int,
+    out: Path,
+    *,
+    convert: bool = True,
+    feedback: FeedbackOptions | None = None,
+    first_index: int = 0,
 ) -> list[tuple[Clip, Path | None]]:
-    """Simulate ``clips`` clips of ``scene`` into ``out``; return each clip and its scene folder."""
+    """Simulate ``clips`` clips of ``scene`` into ``out``; return each clip and its scene folder.
+
+    Clip indices start at ``first_index`` (seed ``scene.seed + index``, its phantom position);
+    with ``feedback`` each is a feedback session.
+    """
     if clips < 1:
         raise SceneError(f'--clips must be >= 1, got {clips}')
     results: list[tuple[Clip, Path | None]] = []
-    bars = tqdm(range(clips), desc='simulating', unit='clip', disable=None)
+    bars = tqdm(range(first_index, first_index + clips), desc='simulating', unit='clip', disable=None)
     for index in bars:
         name = clip_name(scene, index)
         if (out / 'bags' / name).exists():
             raise SceneError(f'{out / "bags" / name} exists: choose another --out or --seed')
-        clip = simulate_clip(scene, index, out / 'bags', name=name)
+        clip = simulate_clip(scene, index, out / 'bags', name=name, feedback=feedback)
         scene_dir = None
         if convert:
             result = convert_bag(clip.bag, out / 'scenes', ConvertConfig(progress=False))
@@ -78,11 +107,74 @@ def simulate(
     return results
 
 
+def clip_metrics(clip: Clip) -> LoopMetrics:
+    """The haptic loop's figures of ``clip`` (no rendered force for a clip without feedback)."""
+    if clip.feedback is None:
+        return loop_metrics(clip.plant.truth, np.zeros(0), np.zeros((0, 3)))
+    return loop_metrics(clip.plant.truth, *rendered_arrays(clip.feedback.rendered))
+
+
+def feedback_summary(scene: SceneConfig, index: int, clip: Clip, baseline: Clip | None) -> dict[str, Any]:
+    """One clip's entry of ``feedback_summary.json``: the figures, with and without feedback."""
+    assert clip.feedback is not None  # a feedback session
+    metrics = clip_metrics(clip)
+    without = clip_metrics(baseline).peak_contact_n if baseline is not None else None
+    return {
+        'clip': clip.bag.name,
+        'seed': scene.seed + index,
+        'position': clip.position,
+        'bag': str(clip.bag),
+        'baseline_bag': str(baseline.bag) if baseline is not None else None,
+        'peak_contact_n': {'with_feedback': metrics.peak_contact_n, 'without_feedback': without},
+        'latency_s': {'mean': metrics.latency_s_mean, 'max': metrics.latency_s_max},
+        'stability': {
+            'criterion': f'rendered-force reversals per contact <= {MAX_REVERSALS} (sim/haptic_loop.py)',
+            'max_reversals': metrics.max_reversals,
+            'hf_fraction_max': metrics.hf_fraction_max,
+            'stable': metrics.stable,
+        },
+        'peak_rendered_n': metrics.peak_rendered_n,
+        'contacts': metrics.to_dict()['contacts'],
+        'contact_breaks': metrics.breaks,
+        'estimator': {
+            'parameters': clip.feedback.estimator_parameters,
+            'counts': clip.feedback.estimator_counts,
+            'feedback_counts': clip.feedback.feedback_counts,
+        },
+        'teleop_faults': clip.faults(),
+    }
+
+
+def summary_lines(entry: dict[str, Any]) -> str:
+    """The figures of one feedback session as printed lines."""
+    peak, lat, stab = entry['peak_contact_n'], entry['latency_s'], entry['stability']
+    without = f'{peak["without_feedback"]:.3f} N' if peak['without_feedback'] is not None else 'not run'
+    latency = (
+        f'{lat["mean"] * 1e3:.1f} ms mean, {lat["max"] * 1e3:.1f} ms max'
+        if lat['mean'] is not None
+        else 'no force rendered'
+    )
+    return (
+        f'  haptic loop: peak contact force {peak["with_feedback"]:.3f} N with feedback, {without} without;'
+        f' contact-onset-to-rendered-force latency {latency};'
+        f' {len(entry["contacts"])} contacts, at most {stab["max_reversals"]} rendered-force reversals'
+        f' ({"stable" if stab["stable"] else "OSCILLATING"}), HF fraction {stab["hf_fraction_max"]:.3f}\n'
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate, record and convert; print one line per clip."""
     scene = scene_with_overrides(args)
-    results = simulate(scene, args.clips, args.out, convert=not args.no_convert)
-    for clip, scene_dir in results:
+    options = None
+    if args.feedback:
+        if args.checkpoint is None:
+            raise SceneError('--feedback needs --checkpoint (a force_estimator checkpoint)')
+        options = FeedbackOptions(args.checkpoint)
+    elif args.checkpoint is not None:
+        raise SceneError('--checkpoint is only used with --feedback')
+    results = simulate(scene, args.clips, args.out, convert=not args.no_convert, feedback=options)
+    summaries = []
+    for index, (clip, scene_dir) in enumerate(results):
         counts = ', '.join(f'{topic} {n}' for topic, n in clip.recorded.items())
         sys.stdout.write(
             f'{clip.bag.name}: {scene.operator.duration_s:.1f} s simulated in {clip.wall_s:.1f} s, '
@@ -90,4 +182,14 @@ def run(args: argparse.Namespace) -> int:
             + (f'  scene: {scene_dir}\n' if scene_dir else '')
             + (f'  warning: the clip left its script: {clip.faults()}\n' if clip.faults() else '')
         )
+        if options is not None:
+            baseline = None
+            if not args.no_baseline:
+                baseline = simulate_clip(scene, index, args.out / 'baseline', name=clip.bag.name)
+            summaries.append(feedback_summary(scene, index, clip, baseline))
+            sys.stdout.write(summary_lines(summaries[-1]))
+    if options is not None:
+        file = args.out / 'feedback_summary.json'
+        file.write_text(json.dumps({'sessions': summaries}, indent=2) + '\n', encoding='utf-8')
+        sys.stdout.write(f'feedback summary: {file}\n')
     return 0

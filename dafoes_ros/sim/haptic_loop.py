@@ -1,7 +1,7 @@
 """The haptic feedback loop in simulation: what it is measured by, and a stand-in estimator.
 
 A feedback session (:func:`dafoes_ros.sim.rig.simulate_clip` with ``feedback``) closes
-``force_estimator`` -> ``/haptic/feedback`` -> ``touch_x_bridge`` -TCP-> the simulated Touch X,
+``force_estimator`` -> ``/haptic/force_feedback`` -> ``touch_x_bridge`` -TCP-> the simulated Touch X,
 whose force acts on the operator's hand model (:mod:`dafoes_ros.devices.touch_x.hand`).
 :func:`loop_metrics` measures it from the plant's ground truth and the device's rendered force:
 
@@ -126,7 +126,7 @@ def contact_runs(
     for i in np.flatnonzero(np.asarray(depth) > 0):
         stamp = int(stamps_ns[i])
         if runs and (i == runs[-1][2] + 1 or stamp - runs[-1][1] <= merge_gap_s * 1e9):
-            breaks += i != runs[-1][2] + 1
+            breaks += int(i != runs[-1][2] + 1)
             runs[-1][1], runs[-1][2] = stamp, int(i)
         else:
             runs.append([stamp, stamp, int(i)])

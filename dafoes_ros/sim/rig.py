@@ -12,7 +12,7 @@ computes the contact (:mod:`dafoes_ros.sim.physics`) and the wrench the sensor f
 keeps the true force at the tip (the ground truth the recorded label should match).
 
 With ``feedback`` (:class:`FeedbackOptions`, off by default) the haptic loop is closed too:
-``force_estimator`` (the checkpoint, ``feedback_enabled``) -> ``/haptic/feedback`` ->
+``force_estimator`` (the checkpoint, ``feedback_enabled``) -> ``/haptic/force_feedback`` ->
 ``touch_x_bridge`` -TCP-> the simulated Touch X, whose rendered force pushes the stylus
 through the operator's hand model (:mod:`dafoes_ros.devices.touch_x.hand`). The estimator reads
 the rig state through :class:`EstimatorInputGate`, which can stop it (a lost estimator input);
