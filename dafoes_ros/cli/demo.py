@@ -6,6 +6,10 @@ phantom, recorded and converted to DaFoEs scenes), train a small model briefly
 force plot per clip), and print where everything went, with the RMSE of the constant predictor
 (the training mean force) beside the model's. No hardware, no ROS, no download.
 
+``--feedback`` then closes the haptic loop with the trained checkpoint: the held-out clip's
+script (same seed and phantom position) as a feedback session, and again without feedback
+(``dafoes sim --feedback``), into ``OUT/feedback/`` with its ``feedback_summary.json``.
+
 The held-out clip is the last one; with the default 8 clips over the 5 phantom positions its
 position (p3) is also trained on. A state-only model cannot extrapolate to a phantom position
 it never saw, nor learn from a single training clip: it memorizes where each press was.
@@ -25,7 +29,8 @@ from typing import Any
 import yaml
 
 from dafoes_ros.cli import evaluate, sim, train
-from dafoes_ros.sim.scene import load_scene, validate
+from dafoes_ros.sim.rig import FeedbackOptions, simulate_clip
+from dafoes_ros.sim.scene import SceneConfig, load_scene, validate
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +44,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--duration', type=float, default=15.0, help='seconds per clip (default 15)')
     parser.add_argument('--model', default='fc', help='model to train (default fc: state only, fast on CPU)')
     parser.add_argument('--epochs', type=int, default=20, help='training epochs (default 20)')
+    parser.add_argument(
+        '--feedback',
+        action='store_true',
+        help='after evaluating, a haptic feedback session with the trained checkpoint (held-out clip)',
+    )
 
 
 def _call(module: ModuleType, argv: list[str]) -> int:
@@ -109,5 +119,22 @@ def run(args: argparse.Namespace) -> int:
           f'{_baseline_line(summary)}\n')  # fmt: skip
     write(f'    summary: {out / "evaluation" / "summary.json"}\n')
     write(''.join(f'    force plot: {p}\n' for p in plots))
+    if args.feedback:
+        step = time.perf_counter()
+        entry = _feedback_session(scene, args.clips - 1, out / 'model' / 'best.pt', out / 'feedback')
+        write(f'+   feedback session with the trained model in {time.perf_counter() - step:.0f} s '
+              f'(held-out clip script, seed {entry["seed"]}): {out / "feedback"}\n')  # fmt: skip
+        write(sim.summary_lines(entry))
     write(f'done in {time.perf_counter() - start:.0f} s\n')
     return 0
+
+
+def _feedback_session(scene: SceneConfig, index: int, checkpoint: Path, out: Path) -> dict[str, Any]:
+    """Clip ``index`` with the haptic loop closed on ``checkpoint``, and without; its summary entry."""
+    [(clip, _)] = sim.simulate(
+        scene, 1, out, convert=False, feedback=FeedbackOptions(checkpoint), first_index=index
+    )
+    baseline = simulate_clip(scene, index, out / 'baseline', name=clip.bag.name)
+    entry = sim.feedback_summary(scene, index, clip, baseline)
+    (out / 'feedback_summary.json').write_text(json.dumps({'sessions': [entry]}, indent=2) + '\n')
+    return entry
