@@ -91,16 +91,21 @@ def force(msg: Any) -> np.ndarray:
 def replay(checkpoint: Path, log: list[tuple[str, int, Any]]) -> list[tuple[int, np.ndarray]]:
     """Feed a fresh live estimator what the node received, in the same order."""
     live = LiveForceEstimator.from_file(checkpoint)
-    frame: np.ndarray | None = None
+    frame: tuple[np.ndarray, int] | None = None
     seen_frame = False
     out = []
     for kind, _, msg in log:
         if kind == 'image':
-            frame = np.asarray(msg.data, dtype=np.uint8).reshape(msg.height, msg.width, 3)
+            frame = (np.asarray(msg.data, dtype=np.uint8).reshape(msg.height, msg.width, 3),
+                     stamp_to_ns(msg.header.stamp))
             seen_frame = True
-        elif kind == 'state' and seen_frame:  # the node waits for a first frame
+        elif kind == 'state':
             stamp = stamp_to_ns(msg.header.stamp)
-            result = live.step(stamp, rig_state_vector(msg), frame)
+            if not seen_frame:  # the node estimates once frames come; the states count already
+                live.update_state(stamp, rig_state_vector(msg))
+                continue
+            image, image_ns = frame if frame is not None else (None, None)
+            result = live.step(stamp, rig_state_vector(msg), image, image_ns)
             frame = None
             if result is not None:
                 out.append((stamp, result))

@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'sim': ('dafoes_ros.cli.sim', 'simulate clips on the simulated rig, record and convert them'),
     'train': ('dafoes_ros.cli.train', 'train a force model (FC, CNN, ViT, RCNN, RViT) on mixed datasets'),
     'evaluate': ('dafoes_ros.cli.evaluate', 'evaluate a checkpoint: RMSE, peak RMSE, rate, plots'),
+    'replay': ('dafoes_ros.cli.replay', 'play a recorded bag through the live force estimator node'),
 }
 
 

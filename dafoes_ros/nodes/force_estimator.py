@@ -153,13 +153,20 @@ def rgb_frame(msg: Any, where: str, width: int = 0, height: int = 0) -> np.ndarr
 
 
 class Timings:
-    """Samples (ms) of the quantities reported on ``/diagnostics``, cleared at each report."""
+    """Samples (ms) of the quantities reported on ``/diagnostics``, cleared at each report.
+
+    ``history`` (off unless set to a dict, e.g. by a replay) keeps every sample.
+    """
 
     def __init__(self) -> None:
         self.samples: dict[str, list[float]] = {}
+        self.history: dict[str, list[float]] | None = None
 
     def add(self, name: str, value_ms: float) -> None:
+        """One sample of ``name``."""
         self.samples.setdefault(name, []).append(value_ms)
+        if self.history is not None:
+            self.history.setdefault(name, []).append(value_ms)
 
     def report(self) -> dict[str, str]:
         """``<name>_mean``, ``_p99`` and ``_max`` of each quantity since the last report."""
@@ -311,21 +318,24 @@ class ForceEstimator(Node):
         start = time.perf_counter()
         self.counts['states_received'] += 1
         now = self.ctx.now_ns()
-        if self.estimator.uses_images and self._frame_too_old(now):
+        stale = self.estimator.uses_images and self._frame_too_old(now)
+        if stale:
             self.counts['stale_frames' if self._frame_ns is not None else 'no_frames'] += 1
             self.encoder.take(now)
-            self.estimator.reset()
+            self.estimator.reset_window()
             self._first_use.clear()
-            return
-        self._take_frames(now)
+        else:
+            self._take_frames(now)
         stamp_ns = stamp_to_ns(msg.header.stamp)
         state = rig_state_vector(msg)
         try:
             self.estimator.update_state(stamp_ns, state)
-            force = self.estimator.estimate()
+            force = None if stale else self.estimator.estimate()
         except ModelError as exc:
             self.estimator.reset()
             self._reject('bad_states', ModelError(f'{self.config.topics.state}: {exc}'))
+            return
+        if stale:
             return
         if force is None:
             self.counts['warming_up'] += 1

@@ -93,10 +93,14 @@ class LiveForceEstimator:
         self.t_base_camera = np.asarray(t_base_camera, dtype=np.float64).reshape(4, 4)
 
     def reset(self) -> None:
-        """Forget the window, the pending frames and the previous state (a gap in the stream)."""
+        """Forget the window, the pending frames and the previous states (a gap in the stream)."""
         self.stream.reset()
-        self.core.reset()
         self._history.clear()
+        self.reset_window()
+
+    def reset_window(self) -> None:
+        """Forget the frames only (the camera was lost); the states go on."""
+        self.core.reset()
         self._pending.clear()
         self._newest_frame_ns = None
 

@@ -1,0 +1,134 @@
+"""``dafoes replay BAG --checkpoint CKPT --out DIR``: a recorded session through the live estimator.
+
+Plays the bag through the ``force_estimator`` node on the in-process host
+(:mod:`dafoes_ros.nodes.host.replay`: as fast as possible, deterministic, or ``--realtime``
+with the encoder on its worker thread) and writes to ``DIR``:
+
+- ``estimates.csv``: per estimate its stamp, the estimated force and the bag's compensated
+  F/T force interpolated at that stamp (empty where the F/T stream has no sample within
+  ``--reference-tolerance-ms``);
+- ``replay_bag/``: a bag with the estimates (``/force/estimated``, received when published)
+  and the bag's reference force as recorded;
+- ``summary.json``: RMSE against the F/T force, counts, the estimate rate, and the latency
+  statistics (state callback, encoder, frame age, frame to estimate: p50/p99/max, ms);
+- ``replay.png``: estimate and F/T force over the session, error below.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dafoes_ros.core.alignment import interpolate_at
+from dafoes_ros.errors import DafoesError
+from dafoes_ros.learning.evaluation import ClipPredictions
+from dafoes_ros.learning.evaluation.evaluate import json_safe
+from dafoes_ros.learning.evaluation.metrics import rmse
+from dafoes_ros.learning.evaluation.plots import plot_clip
+from dafoes_ros.learning.inference.frame_encoder import ENCODERS
+from dafoes_ros.msgs import serialize
+from dafoes_ros.nodes.force_estimator import WRENCH_TYPE
+from dafoes_ros.nodes.host.replay import ReplayConfig, ReplayResult, ReplayTopics, replay_bag
+from dafoes_ros.recording.bag_writer import BagWriter
+
+_TOPICS = ReplayTopics()
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Declare the command's options."""
+    parser.add_argument('bag', type=Path, metavar='BAG', help='a recorded rosbag2 bag folder')
+    parser.add_argument('--checkpoint', type=Path, required=True, help='a best.pt or last.pt of dafoes train')
+    parser.add_argument('--out', type=Path, required=True, help='output folder (must not exist)')
+    parser.add_argument('--realtime', action='store_true',
+                        help='pace the replay to the wall clock, encoder on its worker thread (default: '
+                             'as fast as possible, deterministic)')
+    parser.add_argument('--encoder', choices=ENCODERS,
+                        help='where frames are encoded (default: inline, or thread with --realtime)')
+    parser.add_argument('--encoder-latency-ms', type=float, default=0.0,
+                        help='inline encoder: its modelled time on the simulated clock (default 0)')
+    parser.add_argument('--device', default='cpu', help="'cpu', 'cuda' or 'auto' (default cpu)")
+    parser.add_argument('--reference-tolerance-ms', type=float, default=10.0,
+                        help='F/T samples bracketing an estimate must be this close (default 10)')
+    for name in ('state', 'image', 'camera_info', 'tf_static', 'reference'):
+        default = getattr(_TOPICS, name)
+        parser.add_argument(f'--{name.replace("_", "-")}-topic', default=default,
+                            help=f'{name} topic in the bag (default {default})')
+    parser.add_argument('--no-plot', action='store_true', help='skip replay.png')
+
+
+def percentiles(values: list[float]) -> dict[str, float]:
+    """p50, p99, max and mean of ``values`` (ms), with their count."""
+    a = np.asarray(values, dtype=np.float64)
+    if not a.size:
+        return {'samples': 0}
+    return {'samples': int(a.size), 'mean': float(a.mean()), 'p50': float(np.percentile(a, 50)),
+            'p99': float(np.percentile(a, 99)), 'max': float(a.max())}
+
+
+def summarize(result: ReplayResult, reference: np.ndarray, valid: np.ndarray) -> dict[str, Any]:
+    """The summary.json document of a replay."""
+    return {
+        'estimates': len(result.stamps_ns),
+        'inputs': result.inputs,
+        'estimate_rate_hz': len(result.stamps_ns) / result.span_s if result.span_s > 0 else None,
+        'session_s': result.span_s,
+        'wall_s': result.wall_s,
+        'encoder': result.encoder,
+        'rmse_N': rmse(result.estimates[valid], reference[valid]) if valid.any() else None,
+        'compared': int(valid.sum()),
+        'counts': result.counts,
+        'latency_ms': {name: percentiles(values) for name, values in sorted(result.timings_ms.items())},
+    }
+
+
+def write_bag(path: Path, result: ReplayResult, reference_topic: str) -> None:
+    """The estimates and the reference force as a rosbag2 bag."""
+    with BagWriter(path) as writer:
+        est = writer.add_connection('/force/estimated', WRENCH_TYPE)
+        ref = writer.add_connection(reference_topic, WRENCH_TYPE)
+        for msg, t_ns in zip(result.estimate_messages, result.published_ns, strict=True):
+            writer.write(est, int(t_ns), serialize(msg, WRENCH_TYPE))
+        for t_ns, msg in result.reference_messages:
+            writer.write(ref, int(t_ns), serialize(msg, WRENCH_TYPE))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Replay; returns 0 on success."""
+    if args.out.exists():
+        raise DafoesError(f'replay: {args.out} exists; give a new --out folder')
+    topics = ReplayTopics(state=args.state_topic, image=args.image_topic, camera_info=args.camera_info_topic,
+                          tf_static=args.tf_static_topic, reference=args.reference_topic)
+    config = ReplayConfig(checkpoint=args.checkpoint, realtime=args.realtime, encoder=args.encoder,
+                          encoder_latency_ms=args.encoder_latency_ms, device=args.device, topics=topics)
+    result = replay_bag(args.bag, config)
+    order = np.argsort(result.reference_stamps_ns, kind='stable')
+    reference, valid = interpolate_at(result.stamps_ns, result.reference_stamps_ns[order],
+                                      result.reference[order], round(args.reference_tolerance_ms * 1e6))
+    args.out.mkdir(parents=True)
+    with (args.out / 'estimates.csv').open('w', newline='') as f:
+        out = csv.writer(f)
+        out.writerow(['timestamp_ns', 'fx', 'fy', 'fz', 'ft_fx', 'ft_fy', 'ft_fz'])
+        for stamp, est, ref, ok in zip(result.stamps_ns, result.estimates, reference, valid, strict=True):
+            out.writerow([int(stamp), *(repr(float(v)) for v in est),
+                          *((repr(float(v)) for v in ref) if ok else ('', '', ''))])
+    write_bag(args.out / 'replay_bag', result, topics.reference)
+    summary = {'bag': str(args.bag), 'checkpoint': str(args.checkpoint), 'realtime': args.realtime,
+               **summarize(result, reference, valid)}
+    (args.out / 'summary.json').write_text(json.dumps(json_safe(summary), indent=2) + '\n')
+    if not args.no_plot and valid.any():
+        clip = ClipPredictions(source='replay', clip=args.bag.name, frames=np.flatnonzero(valid),
+                               target=reference[valid], passes=result.estimates[valid][None])
+        plot = plot_clip(clip, args.out, title=f'{args.bag.name}: live estimate vs F/T (per state update)')
+        plot.rename(args.out / 'replay.png')
+    error = summary['rmse_N']['overall'] if summary['rmse_N'] else float('nan')
+    cb = summary['latency_ms'].get('state_callback_ms', {})
+    print(f"replay {args.bag.name}: {summary['estimates']} estimates over {result.span_s:.1f} s "
+          f"({summary['estimate_rate_hz'] or 0:.1f} Hz, encoder {result.encoder}); RMSE {error:.4f} N vs F/T "
+          f"on {summary['compared']}; state callback p99 {cb.get('p99', float('nan')):.2f} ms; "
+          f'out: {args.out}')
+    return 0
