@@ -6,6 +6,8 @@ force_estimator:
     cpu_threads: 1                       # torch CPU threads; more spin idle cores between states (0: torch's default)
     encoder: thread                      # thread: frames encoded on a worker, newest wins | inline (deterministic)
     encoder_latency_ms: 0.0              # inline only: modelled encoder time on the host clock
+    precision: auto                      # auto (native bf16 on AVX512-BF16/AMX/CUDA, else float32) | measure | float32 | bfloat16 | float16
+    channels_last: auto                  # auto (conv encoder in 16 bits) | true | false
     frame_id: forceps_tip                # the estimate is in forceps-tip axes, like the labels
     image_width: 0                       # expected camera frame size; 0 = any
     image_height: 0

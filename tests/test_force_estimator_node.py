@@ -79,7 +79,7 @@ def rig(checkpoint: Path, **params: Any) -> tuple[InProcessHost, ForceEstimator,
     host.add_node(SyntheticSourceNode, parameters=SOURCE)
     relay = host.add_node(Relay)
     node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), 'encoder': 'inline',
-                                                     **params})
+                                                     'precision': 'float32', **params})
     return host, node, relay
 
 

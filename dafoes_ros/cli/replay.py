@@ -31,6 +31,7 @@ from dafoes_ros.learning.evaluation.evaluate import json_safe
 from dafoes_ros.learning.evaluation.metrics import rmse
 from dafoes_ros.learning.evaluation.plots import plot_clip
 from dafoes_ros.learning.inference.frame_encoder import ENCODERS
+from dafoes_ros.learning.inference.precision import PRECISIONS
 from dafoes_ros.msgs import serialize
 from dafoes_ros.nodes.force_estimator import WRENCH_TYPE
 from dafoes_ros.nodes.host.replay import ReplayConfig, ReplayResult, ReplayTopics, replay_bag
@@ -52,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--encoder-latency-ms', type=float, default=0.0,
                         help='inline encoder: its modelled time on the simulated clock (default 0)')
     parser.add_argument('--device', default='cpu', help="'cpu', 'cuda' or 'auto' (default cpu)")
+    parser.add_argument('--precision', choices=PRECISIONS, default='float32',
+                        help='encoder precision (default float32, as dafoes evaluate; auto: what the '
+                             'device runs natively)')
     parser.add_argument('--reference-tolerance-ms', type=float, default=10.0,
                         help='F/T samples bracketing an estimate must be this close (default 10)')
     for name in ('state', 'image', 'camera_info', 'tf_static', 'reference'):
@@ -79,6 +83,7 @@ def summarize(result: ReplayResult, reference: np.ndarray, valid: np.ndarray) ->
         'session_s': result.span_s,
         'wall_s': result.wall_s,
         'encoder': result.encoder,
+        'precision': result.precision,
         'rmse_N': rmse(result.estimates[valid], reference[valid]) if valid.any() else None,
         'compared': int(valid.sum()),
         'counts': result.counts,
@@ -104,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     topics = ReplayTopics(state=args.state_topic, image=args.image_topic, camera_info=args.camera_info_topic,
                           tf_static=args.tf_static_topic, reference=args.reference_topic)
     config = ReplayConfig(checkpoint=args.checkpoint, realtime=args.realtime, encoder=args.encoder,
-                          encoder_latency_ms=args.encoder_latency_ms, device=args.device, topics=topics)
+                          encoder_latency_ms=args.encoder_latency_ms, device=args.device,
+                          precision=args.precision, topics=topics)
     result = replay_bag(args.bag, config)
     order = np.argsort(result.reference_stamps_ns, kind='stable')
     reference, valid = interpolate_at(result.stamps_ns, result.reference_stamps_ns[order],

@@ -99,6 +99,12 @@ class ForceEstimatorConfig:
     encoder: str = 'thread'
     #: inline only: the encoder's modelled time, after which a frame's feature is released.
     encoder_latency_ms: float = 0.0
+    #: The encoder's dtype: 'auto' (what the device runs natively: bfloat16 with AVX512-BF16 /
+    #: AMX or on CUDA, else float32), 'measure' (the fastest in a short start-up measurement),
+    #: or forced: 'float32', 'bfloat16', 'float16'.
+    precision: str = 'auto'
+    #: Channels-last encoder layout: 'auto' (for a convolutional encoder in 16 bits), 'true', 'false'.
+    channels_last: str = 'auto'
     frame_id: str = 'forceps_tip'
     image_width: int = 0
     image_height: int = 0
@@ -212,7 +218,9 @@ class ForceEstimator(Node):
         if cfg.cpu_threads:
             torch.set_num_threads(cfg.cpu_threads)
         try:
-            self.estimator = LiveForceEstimator.from_file(cfg.checkpoint, device=self.device)
+            self.estimator = LiveForceEstimator.from_file(cfg.checkpoint, device=self.device,
+                                                          precision=cfg.precision,
+                                                          channels_last=cfg.channels_last)
         except ModelError as exc:
             raise ModelError(f'node {ctx.name!r}: parameter checkpoint: {exc}') from None
         self.counts: Counter[str] = Counter()
@@ -247,9 +255,9 @@ class ForceEstimator(Node):
             ctx.create_subscription('sensor_msgs/msg/Image', names.image, self._on_image, depth=1)
         ctx.create_subscription('dafoes_msgs/msg/RigState', names.state, self._on_state)
         ctx.create_timer(cfg.diagnostics_period_s, self.publish_diagnostics)
-        ctx.logger.info('%s: %s model from %s on %s, encoder %s, feedback %s', ctx.name,
+        ctx.logger.info('%s: %s model from %s on %s, encoder %s in %s, feedback %s', ctx.name,
                         self.estimator.model.config.name, cfg.checkpoint, self.device, cfg.encoder,
-                        'on' if cfg.feedback_enabled else 'off')
+                        self.estimator.precision, 'on' if cfg.feedback_enabled else 'off')
 
     # -- calibration ---------------------------------------------------------------------
     def _on_camera_info(self, msg: Any) -> None:
@@ -404,6 +412,7 @@ class ForceEstimator(Node):
         values['frames_dropped'] = (c['bad_frames'] + c['frames_uncalibrated'] + c['frames_before_state']
                                     + self.encoder.superseded + sum(self.estimator.counts.values()))
         values['encoder'] = self.config.encoder
+        values['precision'] = self.estimator.precision.describe()
         if self._feedback_pub is not None:
             values.update({f'feedback_{k}': v for k, v in self.feedback.counts.items()})
         values.update(self.timings.report())

@@ -33,6 +33,7 @@ from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.data import DatasetStats, StateStream, VisualConfig, preprocess_image
 from dafoes_ros.learning.data.layout import POSITION
 from dafoes_ros.learning.data.visual import project_point
+from dafoes_ros.learning.inference.precision import choose
 from dafoes_ros.learning.inference.streaming import StreamingEstimator
 from dafoes_ros.learning.models import load_checkpoint, model_from_checkpoint
 
@@ -46,10 +47,13 @@ class LiveForceEstimator:
     """``step(stamp_ns, state26, image) -> force in N [3] or None`` (None until the window fills)."""
 
     def __init__(self, checkpoint: Mapping[str, Any], *, device: str | torch.device = 'cpu',
-                 source: str = 'checkpoint', encoder_dtype: torch.dtype | None = None,
-                 channels_last: bool = False) -> None:
+                 source: str = 'checkpoint', precision: str = 'float32',
+                 channels_last: bool | str = 'auto') -> None:
         self.source = source
         self.model = model_from_checkpoint(checkpoint, device=device, source=source)
+        #: The encoder's dtype and layout (:func:`~dafoes_ros.learning.inference.precision.choose`);
+        #: float32 by default, as training and ``dafoes evaluate``.
+        self.precision = choose(self.model, device, precision, channels_last=channels_last)
         try:
             self.stats = DatasetStats.from_dict(checkpoint['normalization'])
             self.visual = VisualConfig.from_dict(checkpoint['image_pipeline'])
@@ -57,8 +61,8 @@ class LiveForceEstimator:
             raise ModelError(f'{source}: {exc}') from None
         self.occluded = list(checkpoint['state_layout'].get('occluded_indices', []))
         self.stream = StateStream()
-        self.core = StreamingEstimator(self.model, device=device, encoder_dtype=encoder_dtype,
-                                       channels_last=channels_last)
+        self.core = StreamingEstimator(self.model, device=device, encoder_dtype=self.precision.dtype,
+                                       channels_last=self.precision.channels_last)
         self.camera_k: np.ndarray | None = None
         self.t_base_camera: np.ndarray | None = None
         #: (stamp, normalized state, tool position) of the recent states, oldest first.

@@ -55,6 +55,8 @@ class ReplayConfig:
     encoder: str | None = None
     encoder_latency_ms: float = 0.0
     device: str = 'cpu'
+    #: The encoder's precision (the node's parameter); float32 reproduces ``dafoes evaluate``.
+    precision: str = 'float32'
     topics: ReplayTopics = field(default_factory=ReplayTopics)
     #: Further ``force_estimator`` parameters.
     parameters: dict[str, Any] = field(default_factory=dict)
@@ -77,6 +79,7 @@ class ReplayResult:
     span_s: float
     wall_s: float
     encoder: str
+    precision: str
 
 
 class _Player(Node):
@@ -143,7 +146,7 @@ def replay_bag(bag: Path, config: ReplayConfig) -> ReplayResult:
         force_topic = str(config.parameters.get('topics.force', topics.FORCE_ESTIMATED))
         collector = host.add_node(_Collector, parameters={'topic': force_topic})
         params = {'checkpoint': str(config.checkpoint), 'encoder': encoder, 'device': config.device,
-                  'encoder_latency_ms': config.encoder_latency_ms,
+                  'encoder_latency_ms': config.encoder_latency_ms, 'precision': config.precision,
                   'topics.state': names.state, 'topics.image': names.image,
                   'topics.camera_info': names.camera_info, 'topics.tf_static': names.tf_static,
                   **config.parameters}
@@ -190,4 +193,5 @@ def replay_bag(bag: Path, config: ReplayConfig) -> ReplayResult:
         span_s=(last_ns - start_ns) * 1e-9,
         wall_s=wall_s,
         encoder=encoder,
+        precision=node.estimator.precision.describe(),
     )
