@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -269,3 +270,41 @@ def test_missing_or_incompatible_checkpoint_is_a_clear_error(tmp_path: Path) -> 
     with pytest.raises(ParameterError, match=r'feedback\.max_force_n = 5\.0 out of range'):
         InProcessHost().add_node(ForceEstimator, parameters={'checkpoint': str(other),
                                                              'feedback.max_force_n': 5.0})
+
+
+def test_a_modelled_encoder_latency_delays_the_frames_not_the_estimates(checkpoint: Path) -> None:
+    host, node, relay = rig(checkpoint, encoder_latency_ms=25.0, diagnostics_period_s=10.0)
+    host.run_for(0.8)
+    states = [stamp_to_ns(m.header.stamp) for _, m in relay.entries('state')]
+    estimates = estimate_stamps(relay)
+    assert estimates == states[states.index(estimates[0]):]  # still one per state
+    latency = node.timings.samples['frame_to_estimate_ms']
+    assert min(latency) >= 25.0 and max(latency) <= 30.0 + 1e-6  # encoder + the next 5 ms state
+    assert min(node.timings.samples['frame_age_ms']) >= 25.0  # the frame used is that old at least
+    assert node.encoder.superseded == 0  # faster than the 33 ms camera period: no frame waits
+
+
+def test_thread_encoder_keeps_every_state_estimated_while_frames_take_longer(
+    checkpoint: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real = LiveForceEstimator.encode_frame
+
+    def slow(self: LiveForceEstimator, image: np.ndarray, center: object) -> Any:
+        time.sleep(0.06)  # a 60 ms encoder against a 33 ms camera period
+        return real(self, image, center)
+
+    monkeypatch.setattr(LiveForceEstimator, 'encode_frame', slow)
+    host = InProcessHost(realtime=True)
+    host.add_node(SyntheticSourceNode, parameters=SOURCE)
+    relay = host.add_node(Relay)
+    node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), 'encoder': 'thread',
+                                                     'precision': 'float32', 'frame_timeout_s': 0.5})
+    try:
+        host.run_for(1.5)
+    finally:
+        host.shutdown()
+    states = [stamp_to_ns(m.header.stamp) for _, m in relay.entries('state')]
+    estimates = estimate_stamps(relay)
+    assert estimates and estimates == states[states.index(estimates[0]):]  # no state waits or is skipped
+    assert node.encoder.superseded > 0  # the newest frame won
+    assert node.counts['frames_accepted'] > node.encoder.superseded

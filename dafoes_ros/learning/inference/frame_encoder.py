@@ -4,9 +4,9 @@ Both take ``submit(image, center, frame_ns, received_ns)`` and hand back the fin
 with ``take(now_ns)`` as :class:`EncodedFrame` records, so the state path only ever
 collects what is done and never waits for the encoder:
 
-- :class:`InlineEncoder` encodes in ``submit`` and releases the result ``latency_ns`` after
-  the frame was received, on the host's clock: with a simulated clock the encoder's cost
-  is modelled and runs stay exact (tests, replay as fast as possible);
+- :class:`InlineEncoder` encodes in the caller and releases each result ``latency_ns``
+  after the modelled worker started it, on the host's clock: with a simulated clock the
+  encoder's cost is modelled and runs stay exact (tests, replay as fast as possible);
 - :class:`ThreadedEncoder` encodes on one worker thread, newest frame wins: a frame that
   arrives while another waits replaces it (counted), so the encoder never falls behind the
   camera. Torch releases the GIL inside its kernels, so the state path runs while a frame
@@ -43,31 +43,52 @@ class EncodedFrame:
 
 
 class InlineEncoder:
-    """Encodes in :meth:`submit`; the result is released ``latency_ns`` after reception."""
+    """Models one worker on the host clock: each frame takes ``latency_ns`` to encode.
+
+    A frame starts when the modelled worker is free (at once, or when the frame before it is
+    done); one that arrives while another waits to start replaces it (``superseded``), as on
+    :class:`ThreadedEncoder`. The encoding itself runs in the caller, when the frame starts.
+    """
 
     def __init__(self, encode: EncodeFn, latency_ns: int = 0) -> None:
         self.encode = encode
         self.latency_ns = int(latency_ns)
         self.superseded = 0
-        self._done: list[EncodedFrame] = []
+        self._free_ns: int | None = None
+        self._waiting: tuple[np.ndarray, tuple[float, float] | None, int, int] | None = None
+        self._done: list[tuple[int, EncodedFrame]] = []
 
     def submit(self, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
                received_ns: int) -> None:
-        """Encode ``image`` now (a frame not yet released when a newer one comes is superseded)."""
-        kept = [d for d in self._done if d.received_ns + self.latency_ns <= received_ns]
-        self.superseded += len(self._done) - len(kept)
-        self._done = [*kept, _run(self.encode, image, center, frame_ns, received_ns)]
+        """Start ``image`` if the modelled worker is free at ``received_ns``, else queue it."""
+        self._advance(received_ns)
+        if self._waiting is not None:
+            self.superseded += 1
+        self._waiting = (image, center, frame_ns, received_ns)
+        self._advance(received_ns)
 
     def take(self, now_ns: int) -> list[EncodedFrame]:
-        """The encodings released by ``now_ns``, oldest first."""
-        ready = [d for d in self._done if d.received_ns + self.latency_ns <= now_ns]
-        self._done = [d for d in self._done if d.received_ns + self.latency_ns > now_ns]
+        """The encodings finished by ``now_ns``, oldest first."""
+        self._advance(now_ns)
+        ready = [d for t, d in self._done if t <= now_ns]
+        self._done = [(t, d) for t, d in self._done if t > now_ns]
         return ready
+
+    def _advance(self, now_ns: int) -> None:
+        """Start the waiting frame once the modelled worker is free (by ``now_ns``)."""
+        if self._waiting is None:
+            return
+        start = max(self._waiting[3], self._free_ns or self._waiting[3])
+        if start > now_ns:
+            return
+        job, self._waiting = self._waiting, None
+        self._free_ns = start + self.latency_ns
+        self._done.append((self._free_ns, _run(self.encode, *job)))
 
     @property
     def busy(self) -> bool:
-        """Whether a frame is still being encoded (never, inline)."""
-        return False
+        """Whether a frame waits or is (in the model) being encoded."""
+        return self._waiting is not None or bool(self._done)
 
     def close(self) -> None:
         """Nothing to stop."""
