@@ -15,7 +15,8 @@ from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.force_estimator import ForceEstimatorConfig
 from dafoes_ros.nodes.touch_x_sim import TouchXSimConfig
 from dafoes_ros.sim.haptic_loop import (
-    MAX_REVERSALS,
+    MAX_FAST_REVERSALS,
+    count_fast_reversals,
     count_reversals,
     depth_spring_checkpoint,
     hf_fraction,
@@ -109,13 +110,13 @@ def test_the_loop_does_not_oscillate_with_a_firm_grip_and_does_with_a_relaxed_on
     with_feedback: Clip, work: Path, spring: Path
 ) -> None:
     firm = _metrics(with_feedback)
-    assert firm.stable and firm.max_reversals <= MAX_REVERSALS
+    assert firm.stable and firm.max_fast_reversals <= MAX_FAST_REVERSALS
     assert firm.breaks == 0  # the tip never bounced off
     relaxed = _metrics(
         simulate_clip(SCENE, 0, work / 'relaxed', name='clip', feedback=FeedbackOptions(spring, hand=RELAXED))
     )
     # the criterion can fail: soft and little damped, the hand and the stiff phantom ring at ~8 Hz
-    assert not relaxed.stable and relaxed.max_reversals > MAX_REVERSALS
+    assert not relaxed.stable and relaxed.max_fast_reversals > MAX_FAST_REVERSALS
     assert relaxed.hf_fraction_max > 5 * firm.hf_fraction_max
 
 
@@ -192,4 +193,8 @@ def test_reversals_and_the_high_frequency_fraction() -> None:
     ringing = press.copy()
     ringing[100:400] += 0.1 * np.sin(2 * np.pi * 8 * np.arange(300) / 1000)  # 8 Hz while holding
     assert count_reversals(ringing) == 1 + 2 * 2  # 2.4 cycles: four more reversals
+    assert count_fast_reversals(ringing, 1000.0) > MAX_FAST_REVERSALS
+    wobble = np.concatenate([np.linspace(0, 0.5, 100), np.full(500, 0.5), np.linspace(0.5, 0, 100)])
+    wobble[100:600] += 0.1 * np.sin(2 * np.pi * 2 * np.arange(500) / 1000)  # one 2 Hz cycle: slow
+    assert count_reversals(wobble) > 1 and count_fast_reversals(wobble, 1000.0) == 0
     assert hf_fraction(ringing, 1000.0) > 2 * hf_fraction(press, 1000.0)

@@ -136,5 +136,6 @@ def _feedback_session(scene: SceneConfig, index: int, checkpoint: Path, out: Pat
     )
     baseline = simulate_clip(scene, index, out / 'baseline', name=clip.bag.name)
     entry = sim.feedback_summary(scene, index, clip, baseline)
+    entry['rendered_csv'] = str(sim.write_rendered(clip, out / f'{clip.bag.name}_rendered.csv'))
     (out / 'feedback_summary.json').write_text(json.dumps({'sessions': [entry]}, indent=2) + '\n')
     return entry

@@ -12,7 +12,8 @@ converted by ``bag2dataset``'s converter into ``OUT/scenes/``, with the ground t
 and ``/haptic/force_feedback``, and unless ``--no-baseline`` the same clip (same seed) is also
 run without feedback into ``OUT/baseline/``. The loop's figures (contact-onset-to-rendered-force
 latency, the peak true contact force with and without feedback, the stability check of
-:mod:`dafoes_ros.sim.haptic_loop`) are printed and written to ``OUT/feedback_summary.json``.
+:mod:`dafoes_ros.sim.haptic_loop`) are printed and written to ``OUT/feedback_summary.json``; what
+the simulated device rendered at each step, with the hand's deflection, to ``OUT/<clip>_rendered.csv``.
 """
 
 from __future__ import annotations
@@ -28,7 +29,13 @@ import numpy as np
 from tqdm import tqdm
 
 from dafoes_ros.recording.converter import ConvertConfig, convert_bag
-from dafoes_ros.sim.haptic_loop import MAX_REVERSALS, LoopMetrics, loop_metrics, rendered_arrays
+from dafoes_ros.sim.haptic_loop import (
+    FAST_REVERSAL_S,
+    MAX_FAST_REVERSALS,
+    LoopMetrics,
+    loop_metrics,
+    rendered_arrays,
+)
 from dafoes_ros.sim.render import DOMAINS
 from dafoes_ros.sim.rig import Clip, FeedbackOptions, simulate_clip, write_ground_truth
 from dafoes_ros.sim.scene import SceneConfig, SceneError, load_scene, validate
@@ -126,9 +133,17 @@ def feedback_summary(scene: SceneConfig, index: int, clip: Clip, baseline: Clip 
         'bag': str(clip.bag),
         'baseline_bag': str(baseline.bag) if baseline is not None else None,
         'peak_contact_n': {'with_feedback': metrics.peak_contact_n, 'without_feedback': without},
-        'latency_s': {'mean': metrics.latency_s_mean, 'max': metrics.latency_s_max},
+        'latency_s': {
+            'mean': metrics.latency_s_mean,
+            'max': metrics.latency_s_max,
+            'felt_before_onset': metrics.felt_before_onset,
+        },
         'stability': {
-            'criterion': f'rendered-force reversals per contact <= {MAX_REVERSALS} (sim/haptic_loop.py)',
+            'criterion': (
+                f'at most {MAX_FAST_REVERSALS} rendered-force reversal(s) within {FAST_REVERSAL_S} s '
+                'of the previous one per contact (sim/haptic_loop.py)'
+            ),
+            'max_fast_reversals': metrics.max_fast_reversals,
             'max_reversals': metrics.max_reversals,
             'hf_fraction_max': metrics.hf_fraction_max,
             'stable': metrics.stable,
@@ -145,6 +160,18 @@ def feedback_summary(scene: SceneConfig, index: int, clip: Clip, baseline: Clip 
     }
 
 
+def write_rendered(clip: Clip, path: Path) -> Path:
+    """What the simulated Touch X rendered at each step, and the hand's deflection, as CSV."""
+    assert clip.feedback is not None  # a feedback session
+    lines = ['timestamp_ns,fx,fy,fz,dx_m,dy_m,dz_m']
+    lines += [
+        f'{r.stamp_ns},' + ','.join(f'{v:.9g}' for v in (*r.force, *r.deflection))
+        for r in clip.feedback.rendered
+    ]
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return path
+
+
 def summary_lines(entry: dict[str, Any]) -> str:
     """The figures of one feedback session as printed lines."""
     peak, lat, stab = entry['peak_contact_n'], entry['latency_s'], entry['stability']
@@ -152,13 +179,16 @@ def summary_lines(entry: dict[str, Any]) -> str:
     latency = (
         f'{lat["mean"] * 1e3:.1f} ms mean, {lat["max"] * 1e3:.1f} ms max'
         if lat['mean'] is not None
-        else 'no force rendered'
+        else 'none measured'
     )
+    if lat['felt_before_onset']:
+        latency += f' ({lat["felt_before_onset"]} contact(s) with a force rendered before the onset)'
     return (
         f'  haptic loop: peak contact force {peak["with_feedback"]:.3f} N with feedback, {without} without;'
         f' contact-onset-to-rendered-force latency {latency};'
-        f' {len(entry["contacts"])} contacts, at most {stab["max_reversals"]} rendered-force reversals'
-        f' ({"stable" if stab["stable"] else "OSCILLATING"}), HF fraction {stab["hf_fraction_max"]:.3f}\n'
+        f' {len(entry["contacts"])} contacts, at most {stab["max_fast_reversals"]} fast'
+        f' ({stab["max_reversals"]} in all) rendered-force reversals per contact:'
+        f' {"stable" if stab["stable"] else "OSCILLATING"}; HF fraction {stab["hf_fraction_max"]:.3f}\n'
     )
 
 
@@ -187,6 +217,9 @@ def run(args: argparse.Namespace) -> int:
             if not args.no_baseline:
                 baseline = simulate_clip(scene, index, args.out / 'baseline', name=clip.bag.name)
             summaries.append(feedback_summary(scene, index, clip, baseline))
+            summaries[-1]['rendered_csv'] = str(
+                write_rendered(clip, args.out / f'{clip.bag.name}_rendered.csv')
+            )
             sys.stdout.write(summary_lines(summaries[-1]))
     if options is not None:
         file = args.out / 'feedback_summary.json'

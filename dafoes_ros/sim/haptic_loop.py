@@ -9,15 +9,21 @@ whose force acts on the operator's hand model (:mod:`dafoes_ros.devices.touch_x.
   than :data:`MERGE_GAP_S` merged (a bounce is part of the contact, counted in ``breaks``);
 * **latency** per contact: from its onset (first ground-truth step in contact) to the first
   step the simulated device renders a non-zero force (it includes the force's rise through the
-  feedback dead band and the estimator's own delay);
+  feedback dead band and the estimator's own delay). When the device already renders a force
+  at the onset (an estimate above the dead band out of contact), the contact has no latency
+  and is counted in ``felt_before_onset``;
 * **peak contact force**: the largest true contact force magnitude of the session (N);
 * **stability**: direction reversals of the rendered force magnitude during each contact
   (from onset to :data:`TAIL_S` after it ends), counted with a hysteresis of
   :data:`REVERSAL_HYSTERESIS_N`: a press, hold and release is one reversal; every cycle of an
-  oscillation larger than the hysteresis adds two. The loop is called stable when no contact
-  has more than :data:`MAX_REVERSALS`. Reported beside it, not judged: the fraction of the
-  rendered force's power (mean removed, per contact) above :data:`HF_CUTOFF_HZ`, where the
-  operator's scripted motion (minimum-jerk moves of 0.2 s and longer) has almost none.
+  oscillation larger than the hysteresis adds two. A reversal *fast* when its extreme comes
+  less than :data:`FAST_REVERSAL_S` after the previous reversal's: a half cycle faster than
+  :data:`HF_CUTOFF_HZ`, which the operator's script (minimum-jerk moves of 0.2 s and longer)
+  does not make, while a trained model's estimate may wobble slowly over a drag. The loop is
+  called stable when no contact has more than :data:`MAX_FAST_REVERSALS` fast reversals (one
+  overshoot and settle is allowed; ringing, 1.5 cycles or more, is not). Reported beside it,
+  not judged: all reversals, and the fraction of the rendered force's power (mean removed,
+  per contact) above :data:`HF_CUTOFF_HZ`.
 
 :func:`depth_spring_checkpoint` writes an FC checkpoint whose estimate is a linear spring on
 the tip's depth below the phantom surface: a stand-in for a trained model that estimates the
@@ -40,10 +46,13 @@ TAIL_S = 0.1
 #: A reversal of the rendered force counts once it moved back this far from its extreme (N).
 #: The feedback's own dead band (``feedback.dead_band_n``, 0.05 N): smaller is not rendered.
 REVERSAL_HYSTERESIS_N = 0.05
-#: Most reversals a contact may show and be called free of oscillation.
-MAX_REVERSALS = 3
-#: Power above this is reported as the high-frequency fraction (Hz).
+#: Power above this is reported as the high-frequency fraction (Hz); half cycles faster are
+#: fast reversals.
 HF_CUTOFF_HZ = 5.0
+#: A reversal this soon after the previous one is fast (s): half a period at HF_CUTOFF_HZ.
+FAST_REVERSAL_S = 0.5 / HF_CUTOFF_HZ
+#: Most fast reversals a contact may show and be called free of oscillation.
+MAX_FAST_REVERSALS = 1
 #: A rendered force at most this is zero (N).
 ZERO_N = 1e-9
 
@@ -56,8 +65,10 @@ class Contact:
     end_ns: int
     peak_force_n: float
     latency_s: float | None
+    rendered_at_onset_n: float
     peak_rendered_n: float
     reversals: int
+    fast_reversals: int
     hf_fraction: float
 
 
@@ -71,7 +82,9 @@ class LoopMetrics:
     peak_rendered_n: float
     latency_s_mean: float | None
     latency_s_max: float | None
+    felt_before_onset: int
     max_reversals: int
+    max_fast_reversals: int
     hf_fraction_max: float
     stable: bool
 
@@ -80,29 +93,43 @@ class LoopMetrics:
         return asdict(self)
 
 
-def count_reversals(x: np.ndarray, hysteresis: float = REVERSAL_HYSTERESIS_N) -> int:
-    """Direction reversals of ``x``, a reversal counted once ``x`` moved ``hysteresis`` back."""
+def reversal_indices(x: np.ndarray, hysteresis: float = REVERSAL_HYSTERESIS_N) -> list[int]:
+    """Indices of the extremes at which ``x`` reversed, each confirmed once ``x`` moved
+    ``hysteresis`` back from it."""
+    found: list[int] = []
     if len(x) < 2:
-        return 0
-    count, direction, extreme = 0, 0, float(x[0])
+        return found
+    direction, extreme, at = 0, float(x[0]), 0
     low = high = float(x[0])
-    for v in (float(v) for v in x[1:]):
+    for i, v in enumerate((float(v) for v in x), start=0):
         if direction == 0:
             low, high = min(low, v), max(high, v)
             if v - low >= hysteresis:
-                direction, extreme = 1, v
+                direction, extreme, at = 1, v, i
             elif high - v >= hysteresis:
-                direction, extreme = -1, v
-        elif direction == 1:
-            if v > extreme:
-                extreme = v
-            elif extreme - v >= hysteresis:
-                count, direction, extreme = count + 1, -1, v
-        elif v < extreme:
-            extreme = v
-        elif v - extreme >= hysteresis:
-            count, direction, extreme = count + 1, 1, v
-    return count
+                direction, extreme, at = -1, v, i
+        elif (v - extreme) * direction > 0:
+            extreme, at = v, i
+        elif (extreme - v) * direction >= hysteresis:
+            found.append(at)
+            direction, extreme, at = -direction, v, i
+    return found
+
+
+def count_reversals(x: np.ndarray, hysteresis: float = REVERSAL_HYSTERESIS_N) -> int:
+    """Direction reversals of ``x``, a reversal counted once ``x`` moved ``hysteresis`` back."""
+    return len(reversal_indices(x, hysteresis))
+
+
+def count_fast_reversals(
+    x: np.ndarray,
+    rate_hz: float,
+    hysteresis: float = REVERSAL_HYSTERESIS_N,
+    within_s: float = FAST_REVERSAL_S,
+) -> int:
+    """Reversals of ``x`` (sampled at ``rate_hz``) less than ``within_s`` after the previous one."""
+    at = np.asarray(reversal_indices(x, hysteresis))
+    return int(np.count_nonzero(np.diff(at) < within_s * rate_hz)) if len(at) > 1 else 0
 
 
 def hf_fraction(x: np.ndarray, rate_hz: float, cutoff_hz: float = HF_CUTOFF_HZ) -> float:
@@ -156,8 +183,10 @@ def loop_metrics(
     for onset, end in runs:
         during = (stamps >= onset) & (stamps <= end)
         window = (rendered_ns >= onset) & (rendered_ns <= end + TAIL_S * 1e9)
+        before = np.flatnonzero(rendered_ns < onset)
+        at_onset = float(magnitude[before[-1]]) if len(before) else 0.0
         felt = np.flatnonzero(window & (magnitude > ZERO_N))
-        latency = int(rendered_ns[felt[0]] - onset) * 1e-9 if len(felt) else None
+        latency = int(rendered_ns[felt[0]] - onset) * 1e-9 if len(felt) and at_onset <= ZERO_N else None
         x = magnitude[window]
         contacts.append(
             Contact(
@@ -165,13 +194,15 @@ def loop_metrics(
                 end_ns=end,
                 peak_force_n=float(force[during].max()),
                 latency_s=latency,
+                rendered_at_onset_n=at_onset,
                 peak_rendered_n=float(x.max()) if len(x) else 0.0,
                 reversals=count_reversals(x),
+                fast_reversals=count_fast_reversals(x, rate_hz),
                 hf_fraction=hf_fraction(x, rate_hz),
             )
         )
     latencies = [c.latency_s for c in contacts if c.latency_s is not None]
-    max_reversals = max((c.reversals for c in contacts), default=0)
+    fast = max((c.fast_reversals for c in contacts), default=0)
     return LoopMetrics(
         contacts=tuple(contacts),
         breaks=breaks,
@@ -179,9 +210,11 @@ def loop_metrics(
         peak_rendered_n=float(magnitude.max()) if len(magnitude) else 0.0,
         latency_s_mean=float(np.mean(latencies)) if latencies else None,
         latency_s_max=float(np.max(latencies)) if latencies else None,
-        max_reversals=max_reversals,
+        felt_before_onset=sum(c.rendered_at_onset_n > ZERO_N for c in contacts),
+        max_reversals=max((c.reversals for c in contacts), default=0),
+        max_fast_reversals=fast,
         hf_fraction_max=max((c.hf_fraction for c in contacts), default=0.0),
-        stable=max_reversals <= MAX_REVERSALS,
+        stable=fast <= MAX_FAST_REVERSALS,
     )
 
 
