@@ -82,7 +82,8 @@ def through_node(checkpoint: Path, messages: list[tuple[str, Any]]) -> tuple[flo
     host = InProcessHost()
     tape = host.add_node(Tape)
     node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), 'device': 'cpu',
-                                                     'feedback_enabled': True})
+                                                     'feedback_enabled': True, 'encoder': 'inline',
+                                                     'precision': 'float32'})
     start = time.perf_counter()
     for kind, msg in messages:
         tape.pubs[kind].publish(msg)

@@ -239,7 +239,7 @@ class ForceEstimator(Node):
         self._diag_pub = ctx.create_publisher('diagnostic_msgs/msg/DiagnosticArray', names.diagnostics)
         self.encoder: InlineEncoder | ThreadedEncoder
         if cfg.encoder == 'thread':
-            self.encoder = ThreadedEncoder(self.estimator.encode_frame, self.device)
+            self.encoder = ThreadedEncoder(self.estimator.encode_frame, self.device, threads=cfg.cpu_threads)
         else:
             self.encoder = InlineEncoder(self.estimator.encode_frame, round(cfg.encoder_latency_ms * 1e6))
         ctx.add_on_shutdown(self.encoder.close)

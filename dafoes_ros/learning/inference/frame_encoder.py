@@ -95,11 +95,13 @@ class InlineEncoder:
 
 
 class ThreadedEncoder:
-    """One worker thread; newest frame wins."""
+    """One worker thread; newest frame wins. ``threads`` (0: torch's default) sets the
+    worker's own torch intra-op thread count."""
 
     def __init__(self, encode: EncodeFn, device: torch.device | str = 'cpu',
-                 name: str = 'frame-encoder') -> None:
+                 name: str = 'frame-encoder', threads: int = 0) -> None:
         self.encode = encode
+        self._threads = threads
         self.superseded = 0
         self._device = torch.device(device)
         self._lock = threading.Condition()
@@ -139,6 +141,8 @@ class ThreadedEncoder:
         self._thread.join()
 
     def _run(self) -> None:
+        if self._threads:  # torch's intra-op thread count is per calling thread (OpenMP)
+            torch.set_num_threads(self._threads)
         stream = torch.cuda.Stream(self._device) if self._device.type == 'cuda' else None
         while True:
             with self._lock:
