@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
+from dafoes_ros.cli.main import main
 from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig
 from dafoes_ros.devices.touch_x.hand import HandConfig, OperatorHand
 from dafoes_ros.errors import ParameterError
@@ -28,22 +31,21 @@ from dafoes_ros.sim.rig import Clip, FeedbackOptions, estimator_parameters, simu
 from dafoes_ros.sim.scene import scene_from_dict
 
 #: One 3 N palpation near the start pose; a tiny, slow camera (the FC model takes no image).
-SCENE = scene_from_dict(
-    {
-        'phantom': {'positions': [3]},
-        'operator': {
-            'duration_s': 4.0,
-            'actions': ['palpate'],
-            'force_n': [3.0, 3.0],
-            'dwell_s': [0.3, 0.3],
-            'speed_mm_s': 30.0,
-            'area_mm': [8.0, 8.0],
-            'approach_deg': [0.0, 5.0],
-        },
-        'camera': {'width': 32, 'height': 24, 'fps': 10.0},
-        'seed': 5,
-    }
-)
+SCENE_DICT = {
+    'phantom': {'positions': [3]},
+    'operator': {
+        'duration_s': 4.0,
+        'actions': ['palpate'],
+        'force_n': [3.0, 3.0],
+        'dwell_s': [0.3, 0.3],
+        'speed_mm_s': 30.0,
+        'area_mm': [8.0, 8.0],
+        'approach_deg': [0.0, 5.0],
+    },
+    'camera': {'width': 32, 'height': 24, 'fps': 10.0},
+    'seed': 5,
+}
+SCENE = scene_from_dict(SCENE_DICT)
 #: A relaxed grip: soft, light and little damped (the default is a firm one).
 RELAXED = HandConfig(enabled=True, mass_kg=0.25, stiffness_n_m=300.0, damping_n_s_m=6.0)
 FEEDBACK = HapticFeedbackConfig()
@@ -198,3 +200,24 @@ def test_reversals_and_the_high_frequency_fraction() -> None:
     wobble[100:600] += 0.1 * np.sin(2 * np.pi * 2 * np.arange(500) / 1000)  # one 2 Hz cycle: slow
     assert count_reversals(wobble) > 1 and count_fast_reversals(wobble, 1000.0) == 0
     assert hf_fraction(ringing, 1000.0) > 2 * hf_fraction(press, 1000.0)
+
+
+def test_dafoes_sim_feedback_prints_and_writes_the_figures(
+    work: Path, spring: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scene = work / 'scene.yaml'
+    scene.write_text(yaml.safe_dump(SCENE_DICT))
+    out = work / 'cli'
+    argv = ['sim', '--scene', str(scene), '--out', str(out), '--feedback', '--checkpoint', str(spring),
+            '--no-convert']  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    [entry] = json.loads((out / 'feedback_summary.json').read_text())['sessions']
+    peak = entry['peak_contact_n']
+    assert peak['with_feedback'] < 0.8 * peak['without_feedback']
+    assert entry['stability']['stable'] and entry['latency_s']['max'] < 0.05
+    assert f'peak contact force {peak["with_feedback"]:.3f} N with feedback' in text
+    assert (out / 'baseline' / entry['clip']).is_dir()
+    rendered = np.loadtxt(entry['rendered_csv'], delimiter=',', skiprows=1)
+    assert rendered.shape == (4000, 7)  # 1 kHz x 4 s: stamp, force, deflection
+    assert main(['sim', '--out', str(work / 'none'), '--feedback']) != 0  # no checkpoint

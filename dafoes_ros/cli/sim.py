@@ -123,7 +123,8 @@ def clip_metrics(clip: Clip) -> LoopMetrics:
 
 def feedback_summary(scene: SceneConfig, index: int, clip: Clip, baseline: Clip | None) -> dict[str, Any]:
     """One clip's entry of ``feedback_summary.json``: the figures, with and without feedback."""
-    assert clip.feedback is not None  # a feedback session
+    if clip.feedback is None:
+        raise ValueError(f'{clip.bag}: not a feedback session')
     metrics = clip_metrics(clip)
     without = clip_metrics(baseline).peak_contact_n if baseline is not None else None
     return {
@@ -162,7 +163,8 @@ def feedback_summary(scene: SceneConfig, index: int, clip: Clip, baseline: Clip 
 
 def write_rendered(clip: Clip, path: Path) -> Path:
     """What the simulated Touch X rendered at each step, and the hand's deflection, as CSV."""
-    assert clip.feedback is not None  # a feedback session
+    if clip.feedback is None:
+        raise ValueError(f'{clip.bag}: not a feedback session')
     lines = ['timestamp_ns,fx,fy,fz,dx_m,dy_m,dz_m']
     lines += [
         f'{r.stamp_ns},' + ','.join(f'{v:.9g}' for v in (*r.force, *r.deflection))

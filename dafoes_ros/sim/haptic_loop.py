@@ -35,7 +35,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -227,23 +227,28 @@ def depth_spring_checkpoint(path: Path, surface_z_m: float, stiffness_n_per_mm: 
     A chord of the default phantom's Hertz curve (1.5 N at 0.5 mm, 4.4 N at 1 mm) is about 3 N/mm.
     """
     import torch
+    from torch import nn
 
     from dafoes_ros.learning.data import DatasetStats, VisualConfig
     from dafoes_ros.learning.data.layout import POSITION, STATE_SIZE
     from dafoes_ros.learning.models import ModelConfig, build_model, make_checkpoint, save_checkpoint
+    from dafoes_ros.learning.models.blocks import MLPDecoder
 
     model = build_model(ModelConfig(name='fc', mlp_hidden=(1,), dropout=0.0)).eval()
     z_slot = POSITION.start + 2
     with torch.no_grad():
         for p in model.parameters():
             p.zero_()
-        linear, norm = model.decoder.blocks[0][0], model.decoder.blocks[0][1]
+        decoder = cast(MLPDecoder, model.decoder)
+        block = cast(nn.Sequential, decoder.blocks[0])
+        linear, norm = cast(nn.Linear, block[0]), cast(nn.BatchNorm1d, block[1])
         linear.weight[0, z_slot] = -1000.0  # m -> mm, below the surface positive
         linear.bias[0] = 1000.0 * surface_z_m
         norm.weight.fill_(1.0)
+        assert norm.running_mean is not None and norm.running_var is not None  # tracked by default
         norm.running_mean.zero_()
         norm.running_var.fill_(1.0 - norm.eps)  # exactly the identity in eval mode
-        model.decoder.head.weight[2, 0] = -stiffness_n_per_mm
+        decoder.head.weight[2, 0] = -stiffness_n_per_mm
     stats = DatasetStats([0.0] * STATE_SIZE, [1.0] * STATE_SIZE, [0.0] * 3, [1.0] * 3)
     checkpoint = make_checkpoint(
         model,
