@@ -15,15 +15,16 @@ from dafoes_ros.learning.inference import LiveForceEstimator
 from dafoes_ros.learning.models import FORMAT_VERSION, build_model, make_checkpoint, save_checkpoint
 
 OCCLUDED = list(range(6))  # the force-sensor slots
+SMALL_VISUAL = VisualConfig(crop=40, size=32)
 
 
-def write_checkpoint(tmp: Path, name: str = 'rvit', version: int = FORMAT_VERSION) -> Path:
+def write_checkpoint(tmp: Path, name: str = 'rvit', version: int = FORMAT_VERSION,
+                     visual: VisualConfig = SMALL_VISUAL) -> Path:
     torch.manual_seed(0)
     model = build_model(small_config(name, vit_depth=1)).eval()
     rng = np.random.default_rng(0)
     stats = DatasetStats.compute([rng.normal(1.0, 2.0, (50, 54))], [rng.normal(0.5, 3.0, (50, 3))])
-    visual = VisualConfig(crop=40, size=32).to_dict()
-    ckpt = make_checkpoint(model, normalization=stats.to_dict(), image_pipeline=visual,
+    ckpt = make_checkpoint(model, normalization=stats.to_dict(), image_pipeline=visual.to_dict(),
                            state_layout={'size': 54, 'occluded_indices': OCCLUDED})
     ckpt['format_version'] = version
     return save_checkpoint(tmp / f'{name}.pt', ckpt)

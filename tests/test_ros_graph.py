@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
+from dafoes_ros.learning.data import VisualConfig
 from tests.rosgraph import (
     PEER_NODES,
     RIG_NODES,
@@ -71,12 +72,14 @@ def ros_ready() -> None:
         pytest.skip(reason)
 
 
-def fc_checkpoint(directory: Path) -> Path:
-    """A small, randomly initialised FC checkpoint (state only) in the live pipeline's format."""
+def rcnn_checkpoint(directory: Path) -> Path:
+    """A small, randomly initialised RCNN checkpoint whose pipeline zooms towards the tool tip:
+    the estimator needs frames (its worker thread) and the calibration (CameraInfo and the
+    latched /tf_static from the camera process)."""
     sys.path.insert(0, str(ROOT / 'tests'))
     from tests.test_inference_live import write_checkpoint
 
-    return write_checkpoint(directory, 'fc')
+    return write_checkpoint(directory, 'rcnn', visual=VisualConfig(crop=200, size=32, zoom=1.5))
 
 
 @pytest.fixture(scope='module')
@@ -87,20 +90,25 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
     # A quarter of the rig's frame size: the functional checks are the same, and the 2-core
     # machine keeps the headroom the servo loop needs (full frames: benchmarks/bench_ros_graph.py).
     camera = {'camera': {'width': 320, 'height': 240, 'cx': 159.5, 'cy': 119.5}}
-    overlay = sim_overlay(work, fc_checkpoint(work), camera=camera)
+    overlay = sim_overlay(work, rcnn_checkpoint(work), camera=camera)
     with Graph(work) as graph:
         probe = graph.start(
             'probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'), *PROBED
         )
         recorder = graph.start('recorder', 'recorder', params=node_params('recorder', overlay))
-        estimator = graph.start(
-            'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
-        )
         (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, realtime_priority=REALTIME)
-        ready = wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 60)
+        ready = wait_for(lambda: 'recording' in recorder.text(), 60)
         time.sleep(1.0)  # discovery among the started processes
         camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
         peers = start_group(graph, 'peers', PEER_NODES, 'composed', overlay, realtime_priority=REALTIME)
+        # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
+        # latched sample (and the recorder is the camera's first subscriber, so the bag holds
+        # every frame the camera published).
+        time.sleep(1.0)
+        estimator = graph.start(
+            'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
+        )
+        ready = ready and wait_for(lambda: 'model from' in estimator.text(), 60)
         time.sleep(RUN_S)
         died = graph.dead()
         status: dict[str, int | None] = {}
@@ -150,6 +158,8 @@ def test_every_custom_message_type_crosses_process_boundaries(session: dict[str,
 def test_the_estimated_force_is_published(session: dict[str, Any]) -> None:
     assert len(session['probe']['arrivals']['/force/estimated']) >= 50
     assert session['probe']['diagnostics']['force_estimator'].startswith('0:')
+    log = session['processes']['force_estimator'].text()
+    assert 'encoder thread' in log and 'tool-tip zoom on' in log  # calibrated from another process
 
 
 def test_the_servo_held_online_control(session: dict[str, Any]) -> None:
