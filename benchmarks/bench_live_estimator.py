@@ -13,8 +13,11 @@ same run:
 Printed per model and mode: the estimate rate (estimates per wall second), the estimate lag
 (wall time of the estimate minus the wall time its state was due, p50/p99), the
 frame-to-estimate latency (a frame due -> the first estimate that uses it, p50/p99), the
-state-callback time (p99) and the encoder time (p50), against the targets: 200 Hz,
-state callback p99 < 2 ms, frame-to-estimate <= encoder + 5 ms. The encoder's precision
+state-callback time (p99), the encoder time and the time a frame waited for the busy encoder
+(p50), against the targets: 200 Hz,
+state callback p99 < 2 ms, frame-to-estimate <= encoder + 5 ms (p99; and, p50, once the
+wait for a busy encoder is taken off: an encoder slower than the camera period makes the
+newest frame wait for the one being encoded). The encoder's precision
 is the node's ``auto`` choice for this CPU (printed); ``--precision`` forces one.
 
     python benchmarks/bench_live_estimator.py [--models fc cnn vit rcnn rvit] [--seconds 3]
@@ -92,7 +95,7 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace) -> dict[s
         'checkpoint': str(checkpoint), 'encoder': encoder, 'device': args.device, 'precision': args.precision,
         'frame_timeout_s': 10.0, 'cpu_threads': args.cpu_threads, 'diagnostics_period_s': 3600.0})
     node.timings.history = {}
-    host.run_for(0.3)  # warm-up: the first frames, first-use costs
+    host.run_for(1.0)  # warm-up: the first frames fill the window, first-use costs
     node.estimates.clear()
     node.callback_ms = {'state': [], 'image': []}
     node.timings.history = {}
@@ -102,7 +105,9 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace) -> dict[s
     host.shutdown()
 
     def due(stamp_ns: int) -> float:
-        return wall0 + (stamp_ns - start_ns) * 1e-9
+        when = host.due_wall_s(stamp_ns)  # the host's own pacing origin
+        assert when is not None
+        return when
 
     lag = [(t - due(s)) * 1e3 for t, s, _ in node.estimates if s >= start_ns]
     first_use: dict[int, float] = {}
@@ -110,6 +115,7 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace) -> dict[s
         if frame is not None and frame >= start_ns and frame not in first_use:
             first_use[frame] = (t - due(frame)) * 1e3
     encode = node.timings.history.get('encode_ms', [])
+    wait = node.timings.history.get('encoder_wait_ms', [])
     executor = node.callback_ms['state'] + (node.callback_ms['image'] if encoder == 'inline' else [])
     return {
         'encoder': encoder,
@@ -124,6 +130,7 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace) -> dict[s
         'state_callback_ms_p99': pct(node.callback_ms['state'], 99),
         'executor_callback_ms_p99': pct(executor, 99),
         'encode_ms_p50': pct(encode, 50),
+        'encoder_wait_ms_p50': pct(wait, 50),
         'frames_superseded': node.encoder.superseded,
     }
 
@@ -132,7 +139,9 @@ def verdict(r: dict[str, Any], uses_images: bool) -> str:
     rate = r['rate_hz'] >= 0.98 * STATE_HZ
     callback = r['state_callback_ms_p99'] < 2.0
     latency = not uses_images or r['frame_to_estimate_ms_p99'] <= r['encode_ms_p50'] + 5.0
-    marks = [('200 Hz', rate), ('cb<2ms', callback), ('f2e<=enc+5', latency)]
+    served = not uses_images or (r['frame_to_estimate_ms_p50'] - r['encoder_wait_ms_p50']
+                                 <= r['encode_ms_p50'] + 5.0)
+    marks = [('200 Hz', rate), ('cb<2ms', callback), ('f2e<=enc+5', latency), ('f2e-wait<=enc+5', served)]
     return ' '.join(f'{name}:{"ok" if ok else "MISS"}' for name, ok in marks)
 
 
@@ -151,7 +160,7 @@ def main() -> None:
           f'{args.width}x{args.height} rgb8 at {CAMERA_HZ:.0f} Hz, states at {STATE_HZ:.0f} Hz, '
           f'{args.seconds:.1f} s per run (wall clock)')
     header = (f"{'model':6} {'mode':7} {'rate Hz':>8} {'lag p50/p99 ms':>16} {'frame->est p50/p99':>19} "
-              f"{'cb p99':>7} {'exec p99':>8} {'enc p50':>8} {'supers.':>7}  targets")
+              f"{'cb p99':>7} {'exec p99':>8} {'enc p50':>8} {'wait p50':>8} {'supers.':>7}  targets")
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.models:
@@ -169,7 +178,8 @@ def main() -> None:
                 print(f"{name:6} {label:7} {r['rate_hz']:8.1f} {r['lag_ms_p50']:7.1f}/{r['lag_ms_p99']:8.1f} "
                       f"{r['frame_to_estimate_ms_p50']:9.1f}/{r['frame_to_estimate_ms_p99']:9.1f} "
                       f"{r['state_callback_ms_p99']:7.2f} {r['executor_callback_ms_p99']:8.1f} "
-                      f"{r['encode_ms_p50']:8.1f} {r['frames_superseded']:7d}  {verdict(r, uses_images)}")
+                      f"{r['encode_ms_p50']:8.1f} {r['encoder_wait_ms_p50']:8.1f} "
+                      f"{r['frames_superseded']:7d}  {verdict(r, uses_images)}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + '\n')
 

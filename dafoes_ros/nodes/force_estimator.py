@@ -371,6 +371,7 @@ class ForceEstimator(Node):
                 self._reject('bad_frames', ModelError(f'{where}: {done.error}'))
                 continue
             self.timings.add('encode_ms', done.encode_ms)
+            self.timings.add('encoder_wait_ms', done.wait_ms)
             assert done.feature is not None
             if self.estimator.add_frame(done.frame_ns, done.feature):
                 self._first_use.append(done.received_ns)

@@ -40,6 +40,8 @@ class EncodedFrame:
     feature: torch.Tensor | None
     error: DafoesError | None
     encode_ms: float
+    #: How long the frame waited for the encoder to be free (wall ms; modelled ms, inline).
+    wait_ms: float = 0.0
 
 
 class InlineEncoder:
@@ -83,7 +85,7 @@ class InlineEncoder:
             return
         job, self._waiting = self._waiting, None
         self._free_ns = start + self.latency_ns
-        self._done.append((self._free_ns, _run(self.encode, *job)))
+        self._done.append((self._free_ns, _run(self.encode, *job, wait_ms=(start - job[3]) * 1e-6)))
 
     @property
     def busy(self) -> bool:
@@ -106,6 +108,7 @@ class ThreadedEncoder:
         self._device = torch.device(device)
         self._lock = threading.Condition()
         self._job: tuple[np.ndarray, tuple[float, float] | None, int, int] | None = None
+        self._submitted = 0.0
         self._done: list[EncodedFrame] = []
         self._working = False
         self._stop = False
@@ -119,6 +122,7 @@ class ThreadedEncoder:
             if self._job is not None:
                 self.superseded += 1
             self._job = (image, center, frame_ns, received_ns)
+            self._submitted = time.perf_counter()
             self._lock.notify()
 
     def take(self, now_ns: int) -> list[EncodedFrame]:
@@ -151,29 +155,30 @@ class ThreadedEncoder:
                 if self._stop:
                     return
                 job, self._job = self._job, None
+                wait_ms = (time.perf_counter() - self._submitted) * 1e3
                 self._working = True
             assert job is not None
             try:
                 if stream is not None:
                     with torch.cuda.stream(stream):
-                        result = _run(self.encode, *job)
+                        result = _run(self.encode, *job, wait_ms=wait_ms)
                     stream.synchronize()
                 else:
-                    result = _run(self.encode, *job)
+                    result = _run(self.encode, *job, wait_ms=wait_ms)
             except Exception as exc:  # handed to the state path: reported there, never lost
                 error = ModelError(f'frame encoder failed: {type(exc).__name__}: {exc}')
-                result = EncodedFrame(job[2], job[3], None, error, 0.0)
+                result = EncodedFrame(job[2], job[3], None, error, 0.0, wait_ms)
             with self._lock:
                 self._done.append(result)
                 self._working = False
 
 
 def _run(encode: EncodeFn, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
-         received_ns: int) -> EncodedFrame:
+         received_ns: int, *, wait_ms: float = 0.0) -> EncodedFrame:
     """Encode one frame; a :class:`DafoesError` is returned with the record, never swallowed."""
     start = time.perf_counter()
     try:
         feature, error = encode(image, center), None
     except DafoesError as exc:
         feature, error = None, exc
-    return EncodedFrame(frame_ns, received_ns, feature, error, (time.perf_counter() - start) * 1e3)
+    return EncodedFrame(frame_ns, received_ns, feature, error, (time.perf_counter() - start) * 1e3, wait_ms)

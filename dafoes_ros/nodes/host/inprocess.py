@@ -310,6 +310,13 @@ class InProcessHost:
                 return False
         return True
 
+    def due_wall_s(self, at_ns: int) -> float | None:
+        """Realtime only: the ``time.perf_counter()`` at which simulated time ``at_ns`` is due
+        (None before the first paced step, or without ``realtime``)."""
+        if self._wall_start is None:
+            return None
+        return self._wall_start + (at_ns - self.start_ns) * 1e-9
+
     def run_for(self, seconds: float, *, until: Callable[[], bool] | None = None) -> None:
         """Advance the simulated clock by ``seconds`` (see :meth:`run_until_ns`)."""
         self.run_until_ns(self.now_ns + round(seconds * 1e9), until=until)
