@@ -8,23 +8,19 @@ from typing import Any
 import pytest
 from bagcheck import bag_info, mcap_messages, rosbags_messages, stamp_ns, topic_counts
 from recorderdata import MS, SESSION, T0, image_msg, state_msg, write_session
-from rosbags.interfaces import Connection, ConnectionExtRosbag2
-from rosbags.rosbag2.enums import CompressionMode
-from rosbags.rosbag2.storage_mcap import McapWriter
+from mcap.reader import make_reader
 
 from dafoes_ros.errors import BagError
 from dafoes_ros.formats.scene import SESSION_KEYS
-from dafoes_ros.msgs import serialize, typestore
+from dafoes_ros.msgs import serialize
 from dafoes_ros.recording.bag_writer import (
     RECORDER_VERSION_KEY,
     START_TIME_KEY,
     BagOptions,
     BagWriter,
-    message_definition,
     session_custom_data,
 )
 from dafoes_ros.recording.mcap_scan import Message, is_complete, iter_mcap
-from dafoes_ros.recording.mcap_storage import LeanMcapWriter
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
@@ -154,25 +150,35 @@ def test_refuses_existing_folder_unknown_type_and_bad_session(tmp_path: Path) ->
         writer.add_connection('/b', 'std_msgs/msg/String')
 
 
-def test_lean_mcap_writer_writes_the_same_file_as_rosbags(tmp_path: Path) -> None:
-    store = typestore()
-    files = []
-    for cls in (McapWriter, LeanMcapWriter):
-        folder = tmp_path / cls.__name__
-        folder.mkdir()
-        plugin = cls(folder, CompressionMode.NONE)
-        conns = []
-        for cid, (topic, msgtype) in enumerate(
-            [('/s', 'dafoes_msgs/msg/RigState'), ('/i', 'sensor_msgs/msg/Image')]
-        ):
-            msgdef, digest = message_definition(store, msgtype)
-            ext = ConnectionExtRosbag2('cdr', [])
-            conns.append(Connection(cid + 1, topic, msgtype, msgdef, digest, 0, ext, None))
-            plugin.add_msgtype(conns[-1])
-            plugin.add_connection(conns[-1], '[]')
-        for k in range(40):  # 200 kB images: a chunk closes every 6 messages
-            plugin.write(conns[0], T0 + k, serialize(state_msg(T0 + k)))
-            plugin.write(conns[1], T0 + k, serialize(image_msg(T0 + k, side=256)))
-        plugin.close(9, 'info')
-        files.append(plugin.path.read_bytes())
-    assert len(files[0]) > 7 * 2**20 and files[0] == files[1]
+@pytest.mark.parametrize('compression', ['none', 'zstd', 'lz4'])
+def test_chunks_carry_crcs_and_every_reader_agrees(tmp_path: Path, compression: str) -> None:
+    bag = tmp_path / compression
+    writer = write_session(bag, BagOptions(compression=compression), side=128)
+    file = bag / f'{compression}_0.mcap'
+    with file.open('rb') as f:
+        reader = make_reader(f, validate_crcs=True)
+        header, summary = reader.get_header(), reader.get_summary()
+        assert summary is not None
+        assert header.profile == 'ros2' and header.library.startswith('dafoes_ros-')
+        assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
+        assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
+        assert all('offered_qos_profiles' in c.metadata for c in summary.channels.values())
+        chunks = summary.chunk_indexes
+        assert len(chunks) >= 2 and {c.compression for c in chunks} == {'' if compression == 'none' else compression}
+        assert sum(1 for _ in reader.iter_messages()) == 229  # validate_crcs: every chunk checked
+        names = [m.name for m in reader.iter_metadata()]
+        assert names == ['dafoes_session', 'rosbag2']
+    for chunk in chunks:
+        f = file.open('rb')
+        f.seek(chunk.chunk_start_offset + 9 + 24)
+        assert int.from_bytes(f.read(4), 'little') != 0  # the chunk CRC is set
+        f.close()
+    assert topic_counts(rosbags_messages(bag)) == topic_counts(mcap_messages(bag)) == writer.counts()
+    assert bag_info(bag)['compression_format'] == '' and bag_info(bag)['compression_mode'] == ''
+
+
+def test_compression_options_are_checked() -> None:
+    with pytest.raises(BagError, match="compression must be one of \\['lz4', 'none', 'zstd'\\], got 'gzip'"):
+        BagOptions(compression='gzip')
+    with pytest.raises(BagError, match="compression 'zstd' needs mcap storage, not sqlite3"):
+        BagOptions(storage='sqlite3', compression='zstd')

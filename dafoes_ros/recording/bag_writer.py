@@ -36,6 +36,7 @@ from rosbags.typesys.store import Typestore
 from dafoes_ros.errors import BagError
 from dafoes_ros.formats.scene import SESSION_KEYS
 from dafoes_ros.msgs import typestore as project_typestore
+from dafoes_ros.recording.mcap_storage import COMPRESSIONS
 from dafoes_ros.recording.metadata import STORAGE_SUFFIXES, FileInfo, bag_info, dump_info, write_metadata
 from dafoes_ros.recording.storage import StorageFile
 
@@ -53,6 +54,8 @@ class BagOptions:
         max_bag_size: Payload bytes per storage file before a new one starts; 0: no limit.
         max_bag_duration_s: Message-time span per storage file; 0: no limit.
         chunk_interval_s: Longest wall time a message waits in memory before reaching disk.
+        compression: MCAP chunk compression: ``none`` (default), ``zstd`` or ``lz4``; chunks
+            carry CRCs either way. sqlite3 storage takes ``none`` only.
 
     """
 
@@ -60,10 +63,15 @@ class BagOptions:
     max_bag_size: int = 0
     max_bag_duration_s: float = 0.0
     chunk_interval_s: float = 1.0
+    compression: str = 'none'
 
     def __post_init__(self) -> None:
         if self.storage not in STORAGE_SUFFIXES:
             raise BagError(f'storage must be one of {sorted(STORAGE_SUFFIXES)}, got {self.storage!r}')
+        if self.compression not in COMPRESSIONS:
+            raise BagError(f'compression must be one of {sorted(COMPRESSIONS)}, got {self.compression!r}')
+        if self.storage != 'mcap' and self.compression != 'none':
+            raise BagError(f'compression {self.compression!r} needs mcap storage, not {self.storage}')
         for name in ('max_bag_size', 'max_bag_duration_s', 'chunk_interval_s'):
             if getattr(self, name) < 0:
                 raise BagError(f'{name} must be >= 0, got {getattr(self, name)!r}')
@@ -282,6 +290,7 @@ class BagWriter:
             stem,
             self.options.storage,
             chunk_interval_s=self.options.chunk_interval_s,
+            compression=self.options.compression,
             clock=self._clock,
         )
         current.write_session(self.custom_data)

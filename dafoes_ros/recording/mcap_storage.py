@@ -1,83 +1,132 @@
-"""rosbags' MCAP storage writer with fewer copies of each message.
+"""One MCAP storage file of a rosbag2 bag, written with the maintained ``mcap`` writer.
 
-rosbags builds every message record in a temporary buffer, copies it into the chunk, copies
-the chunk out (``getvalue``) and into the chunk record before writing it: about five copies
-of each camera frame, each into freshly allocated memory. :class:`LeanMcapWriter` writes the
-same records (byte for byte the same file) with one copy into the chunk and the chunk
-written straight from its buffer. Compressed chunks keep rosbags' own path.
+The file is what rosbag2's MCAP plugin writes: profile ``ros2``, one schema per message type
+(encoding ``ros2msg``), one channel per topic (message encoding ``cdr``, channel metadata
+``offered_qos_profiles``), a ``rosbag2`` metadata record holding the serialized
+``metadata.yaml`` at close, chunk and message indexes and a summary. Every chunk carries the
+CRC-32 of its uncompressed records, the data section its own CRC in the data-end record, and
+the summary its CRC in the footer, so a reader can tell a damaged file from a good one.
+
+Chunks are closed here (not by the ``mcap`` writer) at about 1 MiB of records or when
+:meth:`McapFileWriter.flush` is called, so the caller decides when data reaches the OS.
 """
 
 from __future__ import annotations
 
-import struct
-from collections import defaultdict
-from io import BytesIO
+from collections.abc import Mapping
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import cast
 
-from rosbags.interfaces import Connection
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefinitionFormat
 
-_MESSAGE_HEAD = struct.Struct('<BQHIQQ')  # opcode, length, channel, sequence, log time, publish time
-_CHUNK_HEAD = struct.Struct('<BQQQQIIQ')  # opcode, length, start, end, size, crc, compression '', size
-_INDEX_HEAD = struct.Struct('<BQHI')  # opcode, length, channel, entries length
-_INDEX_ENTRY = struct.Struct('<QQ')  # log time, offset in chunk
-_CHUNK_LIMIT = 2**20  # rosbags' chunk size
+from dafoes_ros.errors import BagError
+
+#: Chunk compressions a bag may use (``BagOptions.compression``).
+COMPRESSIONS: dict[str, CompressionType] = {
+    'none': CompressionType.NONE,
+    'zstd': CompressionType.ZSTD,
+    'lz4': CompressionType.LZ4,
+}
+#: Uncompressed records per chunk before it is closed (rosbag2 and rosbags use 1 MiB too).
+CHUNK_SIZE = 2**20
+_MESSAGE_OVERHEAD = 9 + 22  # record head + channel, sequence, log and publish time
 
 
-class LeanMcapWriter(McapWriter):
-    """Drop-in replacement for rosbags' ``McapWriter`` (same file, fewer copies)."""
+def _library() -> str:
+    try:
+        ours = version('dafoes_ros')
+    except PackageNotFoundError:
+        ours = 'unknown'
+    return f'dafoes_ros-{ours}; {LIBRARY_IDENTIFIER}'
 
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Append one message record to the pending chunk."""
-        if self.compression:
-            super().write(connection, timestamp, data)
-            return
-        chunk = self.chunk
-        self.message_start_time = min(timestamp, self.message_start_time)
-        self.message_end_time = max(timestamp, self.message_end_time)
-        self.channel_stats[connection.id] += 1
-        chunk.message_start_time = min(timestamp, chunk.message_start_time)
-        chunk.message_end_time = max(timestamp, chunk.message_end_time)
-        chunk.msgs[connection.id].append((timestamp, chunk.bio.tell()))
-        chunk.bio.write(_MESSAGE_HEAD.pack(0x05, 22 + len(data), connection.id, 0, timestamp, timestamp))
-        chunk.bio.write(data)
-        if chunk.bio.tell() > _CHUNK_LIMIT:
-            self.close_chunk()
 
-    def close_chunk(self) -> None:
-        """Write the pending chunk, its message indexes, and remember its chunk index."""
-        if self.compression:
-            super().close_chunk()
-            return
-        chunk = self.chunk
-        size = chunk.bio.tell()
-        chunk_start = self.bio.tell()
-        body = 8 + 8 + 8 + 4 + 4 + 8 + size
-        self.bio.write(
-            _CHUNK_HEAD.pack(0x06, body, chunk.message_start_time, chunk.message_end_time, size, 0, 0, size)
+class McapFileWriter:
+    """Writes one ``.mcap`` storage file (the file must not exist).
+
+    Args:
+        path: The file to create.
+        compression: ``none``, ``zstd`` or ``lz4`` chunk compression.
+
+    Raises:
+        BagError: Unknown compression, or the file exists already.
+
+    """
+
+    def __init__(self, path: Path, compression: str = 'none') -> None:
+        if compression not in COMPRESSIONS:
+            raise BagError(f'compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}')
+        self.path = path
+        try:
+            self.bio = path.open('xb')
+        except FileExistsError:
+            raise BagError(f'{path} exists already, not overwriting') from None
+        self._writer = Writer(
+            self.bio,
+            chunk_size=2**62,  # chunks are closed by this class
+            compression=COMPRESSIONS[compression],
+            enable_crcs=True,
+            enable_data_crcs=True,
         )
-        self.bio.write(chunk.bio.getbuffer())
-        chunk_end = self.bio.tell()
+        self._writer.start(profile='ros2', library=_library())
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[int, int] = {}
+        self._pending = 0
+        #: Chunks written so far.
+        self.chunks = 0
 
-        offsets: list[tuple[int, int]] = []
-        for cid, msgs in chunk.msgs.items():
-            offsets.append((cid, self.bio.tell()))
-            entries = b''.join(_INDEX_ENTRY.pack(ts, offset) for ts, offset in msgs)
-            self.bio.write(_INDEX_HEAD.pack(0x07, 2 + 4 + len(entries), cid, len(entries)))
-            self.bio.write(entries)
-
-        rec = BytesIO()
-        rec.write(
-            struct.pack(
-                '<QQQQI',
-                chunk.message_start_time,
-                chunk.message_end_time,
-                chunk_start,
-                chunk_end - chunk_start,
-                len(offsets) * 10,
-            )
+    def add_schema(self, connection: Connection) -> None:
+        """Register the message type of ``connection`` (once per type)."""
+        if connection.msgtype in self._schemas:
+            return
+        msgdef = connection.msgdef
+        encoding = {MessageDefinitionFormat.MSG: 'ros2msg', MessageDefinitionFormat.IDL: 'ros2idl'}.get(
+            msgdef.format, ''
         )
-        for cid, offset in offsets:
-            rec.write(struct.pack('<HQ', cid, offset))
-        rec.write(struct.pack('<QIQQ', self.bio.tell() - chunk_end, 0, size, size))
-        self.chunks.append(rec)
-        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        self._schemas[connection.msgtype] = self._writer.register_schema(
+            connection.msgtype, encoding, msgdef.data.encode()
+        )
+
+    def add_channel(self, connection: Connection, qos_text: str) -> None:
+        """Register the topic of ``connection`` (its schema first, if new)."""
+        self.add_schema(connection)
+        ext = cast('ConnectionExtRosbag2', connection.ext)
+        self._channels[connection.id] = self._writer.register_channel(
+            connection.topic,
+            ext.serialization_format,
+            self._schemas[connection.msgtype],
+            {'offered_qos_profiles': qos_text},
+        )
+
+    def add_metadata(self, name: str, values: Mapping[str, str]) -> None:
+        """Write a metadata record (after the chunk in progress, if any)."""
+        self._writer.add_metadata(name, dict(values))
+
+    def write(self, connection: Connection, timestamp_ns: int, data: bytes | memoryview) -> bool:
+        """Append one message to the chunk in progress; return whether a full chunk was written."""
+        self._writer.add_message(self._channels[connection.id], timestamp_ns, data, timestamp_ns)
+        self._pending += _MESSAGE_OVERHEAD + len(data)
+        if self._pending > CHUNK_SIZE:
+            self.flush()
+            return True
+        return False
+
+    def flush(self) -> None:
+        """Write the chunk in progress (if it holds messages) and hand the file to the OS."""
+        if self._pending:
+            self.chunks += 1
+        self._writer.flush()
+        self._pending = 0
+
+    def close(self, info_text: str) -> None:
+        """Write the last chunk, the ``rosbag2`` metadata record, the summary; close the file."""
+        self.flush()
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': info_text})
+        self._writer.finish()
+        self.bio.close()
+
+    def abort(self) -> None:
+        """Write the chunk in progress and close without a summary, as a crash leaves the file."""
+        self.flush()
+        self.bio.close()

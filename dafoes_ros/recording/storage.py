@@ -1,12 +1,15 @@
 """One storage file of a bag, written through rosbags' rosbag2 storage plugins.
 
-rosbags' MCAP plugin builds chunks of about 1 MiB in memory and appends each finished chunk
-to the file, but writes the summary (and rosbag2 writes ``metadata.yaml``) only at close.
-:class:`StorageFile` hands every finished chunk to the OS at once and also closes the
-pending chunk every ``chunk_interval_s`` seconds of wall time, so a process killed with
-SIGKILL leaves on disk every message up to its last chunk (at most ``chunk_interval_s``
-seconds, or 1 MiB, are lost); :func:`dafoes_ros.recording.reindex.reindex_bag` makes
-such a bag readable again. For sqlite3 the same interval commits the open transaction.
+MCAP files are written by :class:`~dafoes_ros.recording.mcap_storage.McapFileWriter` (the
+``mcap`` library's writer: chunk CRCs, optional zstd or lz4 chunk compression), sqlite3 files
+by rosbags' plugin. Chunks of about 1 MiB are built in memory and each finished chunk is
+appended to the file at once; the summary (and ``metadata.yaml``) is written only at close.
+:class:`StorageFile` also closes the pending chunk every ``chunk_interval_s`` seconds of wall
+time, so a process killed with SIGKILL leaves on disk every message up to its last chunk (at
+most ``chunk_interval_s`` seconds, or 1 MiB, are lost). Such a bag is readable as it is
+(:class:`~dafoes_ros.recording.bag_reader.BagReader` indexes it in memory) and
+``dafoes bag repair`` writes a complete copy of it. For sqlite3 the same interval commits the
+open transaction.
 
 Each file also holds the session metadata (in MCAP, a metadata record ``dafoes_session``
 ahead of the first chunk; in sqlite3, a table of that name), so a killed recording keeps it
@@ -17,27 +20,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from io import BytesIO
 from pathlib import Path
 from typing import Any
 
 from rosbags.interfaces import Connection
 from rosbags.rosbag2.enums import CompressionMode
-from rosbags.rosbag2.storage_mcap import McapWriter, write_record, write_string, write_uint32
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 
 from dafoes_ros.errors import BagError
-from dafoes_ros.recording.mcap_scan import OP_METADATA
-from dafoes_ros.recording.mcap_storage import LeanMcapWriter
+from dafoes_ros.recording.mcap_storage import COMPRESSIONS, McapFileWriter
 from dafoes_ros.recording.metadata import STORAGE_SUFFIXES, VERSION, FileInfo
 
 #: Name of the MCAP metadata record (and sqlite3 table) carrying the session metadata.
 SESSION_RECORD = 'dafoes_session'
-
-_PLUGINS: dict[str, type[LeanMcapWriter] | type[Sqlite3Writer]] = {
-    'mcap': LeanMcapWriter,
-    'sqlite3': Sqlite3Writer,
-}
 
 
 class _Target:
@@ -71,10 +66,11 @@ class StorageFile:
         storage: ``mcap`` or ``sqlite3``.
         chunk_interval_s: Close the MCAP chunk (commit, for sqlite3) at least this often;
             ``0`` leaves it to the 1 MiB chunk size.
+        compression: MCAP chunk compression, ``none``, ``zstd`` or ``lz4`` (sqlite3: ``none``).
         clock: Monotonic wall clock in seconds (tests inject one).
 
     Raises:
-        BagError: Unknown storage, or the file exists already.
+        BagError: Unknown storage or compression, or the file exists already.
 
     """
 
@@ -85,20 +81,28 @@ class StorageFile:
         storage: str,
         *,
         chunk_interval_s: float = 1.0,
+        compression: str = 'none',
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.path = storage_path(folder, stem, storage)
+        if compression not in COMPRESSIONS:
+            raise BagError(f'compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}')
+        if storage != 'mcap' and compression != 'none':
+            raise BagError(f'compression {compression!r} needs mcap storage, not {storage}')
         if self.path.exists():
             raise BagError(f'{self.path} exists already, not overwriting')
         self.info = FileInfo(self.path.name)
         self.bytes_written = 0
-        target: Any = _Target(folder, stem)  # stands in for the Path the plugins expect
-        self._plugin: McapWriter | Sqlite3Writer = _PLUGINS[storage](target, CompressionMode.NONE)
+        self._plugin: McapFileWriter | Sqlite3Writer
+        if storage == 'mcap':
+            self._plugin = McapFileWriter(self.path, compression)
+        else:
+            target: Any = _Target(folder, stem)  # stands in for the Path the plugin expects
+            self._plugin = Sqlite3Writer(target, CompressionMode.NONE)
         self._types: set[str] = set()
         self._interval = chunk_interval_s
         self._clock = clock
         self._last_flush = clock()
-        self._chunks = 0
 
     def write_session(self, custom_data: Mapping[str, str]) -> None:
         """Store ``custom_data`` in the file itself (an MCAP metadata record, a sqlite3 table)."""
@@ -108,18 +112,13 @@ class StorageFile:
             )
             self._plugin.cursor.executemany(f'INSERT INTO {SESSION_RECORD} VALUES(?, ?)', custom_data.items())
             return
-        rec = BytesIO()
-        write_string(rec, SESSION_RECORD)
-        body = BytesIO()
-        for key, value in custom_data.items():
-            write_string(body, key)
-            write_string(body, value)
-        write_uint32(rec, body.tell())
-        rec.write(body.getbuffer())
-        write_record(self._plugin.bio, OP_METADATA, rec)
+        self._plugin.add_metadata(SESSION_RECORD, custom_data)
 
     def add_connection(self, connection: Connection, qos_text: str) -> None:
         """Register ``connection`` (its schema once per message type)."""
+        if isinstance(self._plugin, McapFileWriter):
+            self._plugin.add_channel(connection, qos_text)
+            return
         if connection.msgtype not in self._types:
             self._plugin.add_msgtype(connection)
             self._types.add(connection.msgtype)
@@ -127,35 +126,31 @@ class StorageFile:
 
     def write(self, connection: Connection, timestamp_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized message."""
-        self._plugin.write(connection, timestamp_ns, data)
+        chunk_written = self._plugin.write(connection, timestamp_ns, data)
         self.info.add((connection.topic, connection.msgtype), timestamp_ns)
         self.bytes_written += len(data)
-        if isinstance(self._plugin, McapWriter) and len(self._plugin.chunks) != self._chunks:
-            self._hand_over(self._plugin)  # the plugin closed a full chunk
+        if chunk_written:
+            self._last_flush = self._clock()  # a full chunk went to the OS
         elif self._interval > 0 and self._clock() - self._last_flush >= self._interval:
             self.flush()
 
     def flush(self) -> None:
         """Put every message written so far on disk (close the chunk, or commit)."""
-        if isinstance(self._plugin, McapWriter):
-            if self._plugin.chunk.msgs:
-                self._plugin.close_chunk()
-            self._hand_over(self._plugin)
+        if isinstance(self._plugin, McapFileWriter):
+            self._plugin.flush()
         else:
             self._plugin.conn.commit()
-            self._last_flush = self._clock()
-
-    def _hand_over(self, plugin: McapWriter) -> None:
-        plugin.bio.flush()
-        self._chunks = len(plugin.chunks)
         self._last_flush = self._clock()
 
     def close(self, info_text: str) -> FileInfo:
         """Write the summary (MCAP) or commit (sqlite3) and close; ``info_text`` is stored inside."""
-        self._plugin.close(VERSION, info_text)
+        if isinstance(self._plugin, McapFileWriter):
+            self._plugin.close(info_text)
+        else:
+            self._plugin.close(VERSION, info_text)
         return self.info
 
     def abort(self) -> None:
-        """Keep what was written, close without a summary (:func:`reindex_bag` repairs it)."""
+        """Keep what was written, close without a summary (as a crash leaves the file)."""
         self.flush()
         self._plugin.abort()
