@@ -12,7 +12,11 @@ at 200 Hz. Four figures, all on one CPU core, each as fast as it goes (best of 3
 The baseline, measured in the same process, is a plain ``write()`` of the same bytes to a
 file in the same folder: what the disk takes without any bag format.
 
-    python benchmarks/bench_recorder.py [--duration 10] [--storage mcap] [--workdir DIR]
+``--compression`` sets the MCAP chunk compression of the writer row (the recorder and pipeline
+rows use the recorder's default); each row also prints the size of the bag it wrote.
+
+    python benchmarks/bench_recorder.py [--duration 10] [--storage mcap] [--compression none]
+        [--workdir DIR]
 """
 
 from __future__ import annotations
@@ -130,13 +134,14 @@ def bench_baseline(duration_s: float, folder: Path) -> float:
     return _timed(work)
 
 
-def bench_writer(duration_s: float, folder: Path, storage: str) -> float:
+def bench_writer(duration_s: float, folder: Path, storage: str, compression: str = 'none') -> float:
     """Seconds for BagWriter to store the session from pre-serialized payloads."""
     payloads = {t: serialize(m) for t, m in rig_messages().items()}
     events = schedule(duration_s)
+    options = BagOptions(storage=storage, compression=compression)
 
     def work() -> None:
-        with BagWriter(_fresh(folder, 'writer'), options=BagOptions(storage=storage)) as writer:
+        with BagWriter(_fresh(folder, 'writer'), options=options) as writer:
             conns = {topic: writer.add_connection(topic, TOPIC_TYPES[topic]) for topic, _ in STREAMS}
             for t, topic in events:
                 writer.write(conns[topic], t, payloads[topic])
@@ -200,6 +205,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=10.0, help='seconds of session (default 10)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    parser.add_argument(
+        '--compression', choices=('none', 'zstd', 'lz4'), default='none', help='writer row (default none)'
+    )
     parser.add_argument('--workdir', type=Path, help='where bags go (default: a temporary folder)')
     args = parser.parse_args()
     print(pin_one_core())
@@ -214,17 +222,18 @@ def main() -> None:
         print(f'baseline plain write {volume / baseline / 1e6:8.1f} MB/s  into {folder}')
         for name, bench in (
             ('rosbags', bench_rosbags),
-            ('writer', bench_writer),
+            ('writer', partial(bench_writer, compression=args.compression)),
             ('recorder', bench_recorder),
             ('pipeline', bench_pipeline),
         ):
             seconds = bench(args.duration, folder, args.storage)
+            size = sum(p.stat().st_size for p in folder.glob(f'{name}*/*') if p.is_file())
             headroom = args.duration / seconds
             verdict = 'ok' if headroom >= TARGET else f'BELOW the {TARGET:.0f}x target'
             speed = volume / seconds / 1e6
             print(
                 f'{name:<9} {args.storage:<7}     {speed:8.1f} MB/s  {headroom:6.1f}x real time  '
-                f'{baseline / seconds:5.2f} of baseline speed  ({verdict})'
+                f'{baseline / seconds:5.2f} of baseline speed  {size / 1e6:7.1f} MB  ({verdict})'
             )
     finally:
         shutil.rmtree(folder)
