@@ -17,7 +17,7 @@ from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.data import DatasetStats, VisualConfig, read_dafoes_scene
 from dafoes_ros.learning.data.layout import occlusion_indices
 from dafoes_ros.learning.models import build_model, make_checkpoint, save_checkpoint
-from dafoes_ros.nodes.replay import ReplayConfig, replay_bag
+from dafoes_ros.replay import ReplayConfig, replay_bag
 from dafoes_ros.sim.scene import scene_from_dict
 
 #: A short session: one palpation, a small image.

@@ -1,7 +1,7 @@
 """``dafoes replay BAG --checkpoint CKPT --out DIR``: a recorded session through the live estimator.
 
 Plays the bag through the ``force_estimator`` node on the in-process host
-(:mod:`dafoes_ros.nodes.replay`: as fast as possible, deterministic, or ``--realtime``
+(:mod:`dafoes_ros.replay`: as fast as possible, deterministic, or ``--realtime``
 with the encoder on its worker thread) and writes to ``DIR``:
 
 - ``estimates.csv``: per estimate its stamp, the estimated force and the bag's compensated
@@ -34,7 +34,7 @@ from dafoes_ros.learning.inference.frame_encoder import ENCODERS
 from dafoes_ros.learning.inference.precision import PRECISIONS
 from dafoes_ros.msgs import serialize
 from dafoes_ros.nodes.force_estimator import WRENCH_TYPE
-from dafoes_ros.nodes.replay import ReplayConfig, ReplayResult, ReplayTopics, replay_bag
+from dafoes_ros.replay import ReplayConfig, ReplayResult, ReplayTopics, replay_bag
 from dafoes_ros.recording.bag_writer import BagWriter
 
 _TOPICS = ReplayTopics()
