@@ -77,3 +77,75 @@ def test_bad_configs_and_checkpoints_fail_clearly(experiment: Path, tmp_path: Pa
     torch.save({'format_version': 0, 'model_state': {}}, old)
     assert main(['evaluate', str(old), '--config', str(experiment), '--out', str(tmp_path)]) == 1
     assert f'{old}: format version 0, this software reads version {FORMAT_VERSION}' in capsys.readouterr().err
+
+
+@pytest.fixture(scope='module')
+def fc_experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A state-only experiment (fast): three DaFoEs clips, no validation clip."""
+    root = tmp_path_factory.mktemp('fc')
+    for i in range(3):
+        write_dafoes_scene(root / 'scenes' / f'E_S_C_{i}', 14, seed=i,
+                           metadata={'material': 'E', 'structure': 'S', 'clip_id': str(i)})
+    doc = {'data': {'sources': [{'path': str(root / 'scenes')}], 'val_fraction': 0.0},
+           'model': {'name': 'fc'},
+           'train': {'epochs': 2, 'batch_size': 4, 'num_workers': 0, 'device': 'cpu'}}
+    file = root / 'experiment.yaml'
+    file.write_text(yaml.safe_dump(doc))
+    return file
+
+
+def _epochs(out: Path) -> list[int]:
+    lines = (out / 'metrics.csv').read_text().splitlines()
+    assert lines[0].startswith('epoch,')
+    return [int(line.split(',')[0]) for line in lines[1:]]
+
+
+def test_train_refuses_an_earlier_run_unless_resume_or_overwrite(
+        fc_experiment: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'run'
+    train = ['train', '--config', str(fc_experiment), '--out', str(out)]
+    assert main(train) == 0
+    # no validation clip: the best checkpoint's error is the training set's, and it says so
+    assert 'best training (no validation set) MSE' in capsys.readouterr().out
+    assert _epochs(out) == [1, 2]
+    first = load_checkpoint(out / 'last.pt')
+    assert 'optimizer' in first and first['epoch'] == 2
+
+    assert main(train) == 1
+    err = capsys.readouterr().err
+    assert f'{out} holds an earlier training run (best.pt, last.pt, metrics.csv, tensorboard)' in err
+    assert '--resume' in err and '--overwrite' in err
+    assert _epochs(out) == [1, 2] and load_checkpoint(out / 'last.pt')['epoch'] == 2
+
+    # a run that stopped between its metrics row and its checkpoint: the row is written again once
+    with (out / 'metrics.csv').open('a') as f:
+        f.write('3,9.9,9.9\n')
+    assert main([*train, '--resume', '--epochs', '4']) == 0
+    assert _epochs(out) == [1, 2, 3, 4]
+    last = load_checkpoint(out / 'last.pt')
+    assert last['epoch'] == 4 and last['global_step'] == 2 * first['global_step']
+    assert main([*train, '--resume', '--epochs', '4']) == 1
+    assert 'already holds epoch 4 of 4; give --epochs above 4' in capsys.readouterr().err
+    assert main([*train, '--resume', '--overwrite']) == 2  # one or the other
+    capsys.readouterr()
+
+    (out / 'notes.txt').write_text('mine')
+    assert main([*train, '--overwrite', '--epochs', '1']) == 0
+    assert _epochs(out) == [1] and load_checkpoint(out / 'last.pt')['epoch'] == 1
+    assert (out / 'notes.txt').read_text() == 'mine'  # only the run's own files are replaced
+    assert main(['train', '--config', str(fc_experiment), '--out', str(tmp_path / 'new'), '--resume']) == 1
+    assert 'nothing to resume' in capsys.readouterr().err
+
+
+def test_evaluate_on_one_clip_suggests_split_all(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    write_dafoes_scene(tmp_path / 'data:2024' / 'E_S_C_0', 14, metadata={'material': 'E', 'structure': 'S'})
+    source = str(tmp_path / 'data:2024')  # a path with a colon, given with --format
+    assert main(['train', '--source', source, '--format', 'dafoes', '--model', 'fc', '--epochs', '1',
+                 '--batch-size', '4', '--workers', '0', '--device', 'cpu', '--out', str(tmp_path / 'run')]) == 0
+    evaluate = ['evaluate', str(tmp_path / 'run' / 'best.pt'), '--source', source, '--format', 'dafoes',
+                '--out', str(tmp_path / 'eval'), '--rate-passes', '0', '--passes', '1', '--device', 'cpu']
+    assert main(evaluate) == 1
+    err = capsys.readouterr().err
+    assert 'the test split holds no samples' in err and 'Give --split all' in err and 'train 1' in err
+    assert main([*evaluate, '--split', 'all', '--no-plots']) == 0
+    assert json.loads((tmp_path / 'eval' / 'summary.json').read_text())['overall']['clips'] == 1

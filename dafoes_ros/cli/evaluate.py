@@ -1,9 +1,13 @@
-"""``dafoes evaluate CHECKPOINT --out DIR [--config EXPERIMENT.yaml] [--source PATH[:FORMAT] ...]``.
+"""``dafoes evaluate CHECKPOINT --out DIR [--config EXPERIMENT.yaml] [--source PATH [--format FORMAT] ...]``.
 
 Writes ``summary.json`` (RMSE per axis and overall, mean relative error, peak RMSE, per
 dataset and clip, mean and std over passes; the RMSE of the constant predictor, the training
 mean force, as the baseline a model must beat; inference rate), ``predictions.csv`` and one
 force-evolution PNG per clip.
+
+The clips are split as in training (the config's data section, ``--held-out`` replacing its
+held-out clips); ``--split`` picks which part is evaluated, ``all`` for every clip (e.g. a
+dataset of one clip per source, whose test part is empty under the random split).
 """
 
 from __future__ import annotations
@@ -18,8 +22,10 @@ from typing import Any
 import numpy as np
 from torch.utils.data import ConcatDataset, Dataset
 
+from dafoes_ros import progress
+from dafoes_ros.cli.options import add_source_arguments, sources_from_args
 from dafoes_ros.errors import ModelError
-from dafoes_ros.learning.data import DatasetStats, ForceDataset, VisualConfig, build_datasets
+from dafoes_ros.learning.data import DatasetStats, DataSplits, ForceDataset, VisualConfig, build_datasets
 from dafoes_ros.learning.evaluation import (
     PEAK_DISTANCE,
     ClipPredictions,
@@ -44,15 +50,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('checkpoint', type=Path, help='a best.pt or last.pt of dafoes train')
     parser.add_argument('--out', type=Path, required=True, help='folder for summary.json, CSV and plots')
     parser.add_argument('--config', type=Path, help='experiment YAML (its data section is used)')
-    parser.add_argument('--source', action='append', default=[], metavar='PATH[:FORMAT]',
-                        help='a dataset (repeat to mix); replaces data.sources')
+    add_source_arguments(parser, 'data.sources')
     parser.add_argument('--split', choices=SPLITS, default='test', help='which clips to evaluate')
+    parser.add_argument('--held-out', nargs='+', metavar='CLIP',
+                        help='test clips, as SOURCE/CLIP or CLIP; replace data.held_out_clips '
+                             '(default: the config\'s, else one clip per source drawn by data.seed)')
     parser.add_argument('--passes', type=int, default=5, help='passes over the test set (paper: 5)')
     parser.add_argument('--rate-passes', type=int, default=1000,
                         help='forward passes timed for the inference rate (paper: 1000; 0 skips)')
     parser.add_argument('--peak-distance', type=int, default=PEAK_DISTANCE,
                         help='minimum distance between extrema, in readings')
-    parser.add_argument('--batch-size', type=int, default=64)
+    parser.add_argument('--batch-size', type=int, default=64, help='samples per forward pass')
     parser.add_argument('--workers', type=int, default=0, help='data loader workers')
     parser.add_argument('--device', default='auto', help="'auto', 'cpu', 'cuda'")
     parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
@@ -72,14 +80,26 @@ def constant_baseline(clips: list[ClipPredictions], normalization: Mapping[str, 
             'rmse_N': rmse(np.broadcast_to(mean, target.shape), target)}
 
 
+def _empty_hint(split: str, splits: DataSplits) -> str:
+    """Why a part of the split is empty and what to ask for instead."""
+    sizes = {name: len(getattr(splits, name)) for name in ('train', 'val', 'test')}
+    held = ', '.join(f'{name} {n}' for name, n in sizes.items())
+    why = {
+        'test': ' (the random split holds a clip out only from a source with two clips or more)',
+        'val': ' (validation needs two training clips or more, and data.val_fraction > 0)',
+    }.get(split, '')
+    return f'{why}; samples per split: {held}. Give --split all to evaluate every clip'
+
+
 def run(args: argparse.Namespace) -> int:
     """Evaluate; returns 0 on success."""
     ckpt = load_checkpoint(args.checkpoint)
     model = model_from_checkpoint(ckpt, device=resolve_device(args.device), source=str(args.checkpoint))
     doc = read_yaml(args.config).get('data') or {} if args.config else {}
     if args.source:
-        doc = {**doc, 'sources': [{'path': p, 'format': f or 'dafoes'}
-                                  for p, _, f in (s.partition(':') for s in args.source)]}
+        doc = {**doc, 'sources': sources_from_args(args.source)}
+    if args.held_out:
+        doc = {**doc, 'held_out_clips': list(args.held_out)}
     if not doc.get('sources'):
         raise ModelError('evaluate: no data sources (give --config with data.sources, or --source)')
     occlude = tuple(ckpt['state_layout'].get('occlude', ()))
@@ -90,16 +110,17 @@ def run(args: argparse.Namespace) -> int:
     )
     try:
         stats = DatasetStats.from_dict(ckpt['normalization'])
-        splits = build_datasets(data)
+        splits = build_datasets(data, progress=progress.active())
     except ValueError as exc:
         raise ModelError(f'evaluate: {exc}') from None
     parts = [splits.train, splits.val, splits.test] if args.split == 'all' else [getattr(splits, args.split)]
     parts = [_with_stats(p, stats, occlude) for p in parts if len(p)]
     if not parts:
-        raise ModelError(f'evaluate: the {args.split} split holds no samples')
+        hint = _empty_hint(args.split, splits)
+        raise ModelError(f'evaluate: the {args.split} split holds no samples{hint}')
     dataset: Dataset = ConcatDataset(parts)
     clips = predict(model, dataset, ckpt['normalization'], passes=args.passes, batch_size=args.batch_size,
-                    num_workers=args.workers, visual=data.visual)
+                    num_workers=args.workers, visual=data.visual, progress=None)
     summary = {
         'checkpoint': str(args.checkpoint),
         'model': model.config.name,

@@ -13,11 +13,12 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from dafoes_ros import progress
 from dafoes_ros.errors import DafoesError
 
 #: command -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    'demo': ('dafoes_ros.cli.demo', 'record a short synthetic session, convert it, summarise'),
+    'demo': ('dafoes_ros.cli.demo', 'simulate clips, train a small model, evaluate it (the whole loop)'),
     'record': ('dafoes_ros.cli.record', 'record the synthetic source (or a node graph) to a bag'),
     'bag2dataset': ('dafoes_ros.cli.bag2dataset', 'convert bags to DaFoEs scene folders'),
     'calibrate-ft': ('dafoes_ros.cli.calibrate_ft', 'estimate tool mass, centre of mass and F/T biases'),
@@ -28,10 +29,36 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, unless the help already names it or there is none to show."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ''
+        if 'default' in text or action.default in (None, False, argparse.SUPPRESS, [], ()):
+            return text
+        return super()._get_help_string(action)
+
+
 def _usage() -> str:
     width = max(len(c) for c in COMMANDS)
     rows = '\n'.join(f'  {name:<{width}}  {text}' for name, (_, text) in COMMANDS.items())
-    return f'usage: dafoes <command> [options]\n\ncommands:\n{rows}\n'
+    return (f'usage: dafoes <command> [options]\n\ncommands:\n{rows}\n\n'
+            "'dafoes <command> --help' lists a command's options and their defaults; every command takes\n"
+            '-v (debug logging) and --no-progress (no progress bars; they are drawn only on a terminal).\n')
+
+
+def build_parser(command: str) -> argparse.ArgumentParser:
+    """The argument parser of ``dafoes COMMAND`` (imports the command's module)."""
+    module_name, text = COMMANDS[command]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(prog=f'dafoes {command}', description=text,
+                                     formatter_class=HelpFormatter)
+    parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
+    module.add_arguments(parser)
+    if '--no-progress' not in parser._option_string_actions:  # a command may declare its own
+        parser.add_argument('--no-progress', action='store_true',
+                            help='no progress bars (they are drawn only when stderr is a terminal)')
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,21 +71,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if command not in COMMANDS:
         sys.stderr.write(f'dafoes: unknown command {command!r}\n\n{_usage()}')
         return 2
-    module_name, text = COMMANDS[command]
-    module = importlib.import_module(module_name)
-    parser = argparse.ArgumentParser(prog=f'dafoes {command}', description=text)
-    parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
-    module.add_arguments(parser)
-    ns = parser.parse_args(rest)
+    parser = build_parser(command)
+    module = importlib.import_module(COMMANDS[command][0])
+    try:
+        ns = parser.parse_args(rest)
+    except SystemExit as exc:  # --help, --print-config, usage errors: their status, not an exception
+        return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
     logging.basicConfig(
         level=logging.DEBUG if ns.verbose else logging.INFO,
         format='%(levelname)s %(name)s: %(message)s',
     )
+    shown = progress.globally_enabled()
+    if getattr(ns, 'no_progress', False):
+        progress.set_enabled(False)
     try:
         return int(module.run(ns))
     except DafoesError as exc:
         sys.stderr.write(f'dafoes {command}: error: {exc}\n')
         return 1
+    finally:
+        progress.set_enabled(shown)
 
 
 if __name__ == '__main__':

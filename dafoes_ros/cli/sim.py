@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
+from dafoes_ros.progress import progress
 from dafoes_ros.recording.converter import ConvertConfig, convert_bag
 from dafoes_ros.sim.haptic_loop import (
     FAST_REVERSAL_S,
@@ -98,7 +98,7 @@ def simulate(
     if clips < 1:
         raise SceneError(f'--clips must be >= 1, got {clips}')
     results: list[tuple[Clip, Path | None]] = []
-    bars = tqdm(range(first_index, first_index + clips), desc='simulating', unit='clip', disable=None)
+    bars = progress(range(first_index, first_index + clips), desc='simulating', unit='clip')
     for index in bars:
         name = clip_name(scene, index)
         if (out / 'bags' / name).exists():

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
-from tqdm import tqdm
 
 from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.data import VisualConfig
@@ -29,6 +28,7 @@ from dafoes_ros.learning.evaluation.metrics import (
 )
 from dafoes_ros.learning.models import ForceModel
 from dafoes_ros.learning.training.batch import model_inputs
+from dafoes_ros.progress import progress as progress_bar
 
 
 @dataclasses.dataclass
@@ -62,12 +62,13 @@ def predict(
     passes: int = 5,
     batch_size: int = 64,
     num_workers: int = 0,
-    progress: bool = True,
+    progress: bool | None = None,
     visual: VisualConfig | None = None,
 ) -> list[ClipPredictions]:
     """Pass ``dataset`` through ``model`` ``passes`` times; return predictions per clip.
 
-    ``visual`` (the checkpoint's image pipeline) normalizes uint8 image batches.
+    ``visual`` (the checkpoint's image pipeline) normalizes uint8 image batches. ``progress``:
+    a bar per pass, None where stderr is a terminal (:func:`dafoes_ros.progress.progress`).
 
     Raises:
         ModelError: If the dataset is empty or its samples lack what the model needs.
@@ -84,7 +85,7 @@ def predict(
     for p in range(passes):
         preds = []
         desc = f'evaluation pass {p + 1}/{passes}'
-        for batch in tqdm(loader, desc=desc, leave=False, disable=not progress):
+        for batch in progress_bar(loader, desc=desc, unit='batch', leave=False, enabled=progress):
             images, states, labels = model_inputs(batch, model.config, device, visual)
             pred = model(images, states).float().cpu()
             bad = (~torch.isfinite(pred).all(dim=1)).nonzero()

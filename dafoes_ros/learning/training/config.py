@@ -38,13 +38,21 @@ class TrainConfig:
     from their pretrained values.
     """
 
+    #: Passes over the training set (paper: 100).
     epochs: int = 100
+    #: Samples per optimizer step and process.
     batch_size: int = 32
+    #: Adam learning rate (paper: 2e-4).
     lr: float = 2e-4
+    #: Adam betas (paper: 0.9, 0.999).
     betas: tuple[float, float] = (0.9, 0.999)
+    #: Weight of the MSE of the normalized force in the loss.
     mse_weight: float = 5.0
+    #: Weight of the L1 sum over weight matrices and kernels (0 turns it off; see above).
     l1_weight: float = 1e-3
+    #: Seed of initialisation and shuffling.
     seed: int = 0
+    #: Data loader worker processes per training process (0: load in the training process).
     num_workers: int = 2
     #: 'auto' (CUDA when available, else CPU), 'cpu', 'cuda', 'cuda:1', ...
     device: str = 'auto'

@@ -87,6 +87,10 @@ def load_experiment(path: Path | None, overrides: Mapping[str, Mapping[str, Any]
     if not sections['data'].get('sources'):
         raise ModelError(f'{where}: no data sources (give data.sources or --source)')
     data, model = aligned(data_config(sections['data'], where), ModelConfig.from_dict(sections['model']))
+    try:
+        occlusion_indices(data.occlude)
+    except ValueError as exc:
+        raise ModelError(f'{where}: data.occlude: {exc}') from None
     return Experiment(data, model, TrainConfig.from_dict(sections['train']))
 
 

@@ -13,15 +13,27 @@ TENSORBOARD_DIR = 'tensorboard'
 
 
 class TrainingLog:
-    """Appends epoch metrics to ``<out>/metrics.csv`` and writes TensorBoard events."""
+    """Writes epoch metrics to ``<out>/metrics.csv`` and TensorBoard events.
 
-    def __init__(self, out_dir: Path) -> None:
+    Rows of epochs after ``after_epoch`` already in the CSV (a run that stopped between its log
+    and its checkpoint, or an earlier run into the same folder) are dropped first, so a resumed
+    run continues the file with the epochs that follow its checkpoint and no epoch appears twice.
+    """
+
+    def __init__(self, out_dir: Path, *, after_epoch: int = 0) -> None:
         self.csv_path = out_dir / CSV_FILE
         self.writer = SummaryWriter(str(out_dir / TENSORBOARD_DIR))
         self._fields: list[str] | None = None
         if self.csv_path.is_file():
             with self.csv_path.open(newline='') as f:
-                self._fields = next(csv.reader(f), None)
+                rows = list(csv.reader(f))
+            if rows:
+                self._fields = rows[0]
+                col = self._fields.index('epoch') if 'epoch' in self._fields else len(self._fields)
+                kept = [r for r in rows[1:] if len(r) > col and _epoch(r[col]) <= after_epoch]
+                if len(kept) != len(rows) - 1:
+                    with self.csv_path.open('w', newline='') as f:
+                        csv.writer(f).writerows([self._fields, *kept])
 
     def scalar(self, tag: str, value: float, step: int) -> None:
         """One TensorBoard scalar."""
@@ -44,3 +56,10 @@ class TrainingLog:
     def close(self) -> None:
         """Flush and close the TensorBoard writer."""
         self.writer.close()
+
+
+def _epoch(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return float('inf')

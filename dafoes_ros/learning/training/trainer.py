@@ -11,6 +11,7 @@ import dataclasses
 import logging
 import math
 import random
+import shutil
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -22,7 +23,6 @@ import torch.distributed as dist
 import torch.nn.functional as F  # noqa: N812
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Dataset, Sampler, Subset
-from tqdm import tqdm
 
 from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.data import VisualConfig, make_loader
@@ -38,13 +38,16 @@ from dafoes_ros.learning.models import (
 from dafoes_ros.learning.training.batch import model_inputs
 from dafoes_ros.learning.training.config import TrainConfig
 from dafoes_ros.learning.training.distributed import DistContext, resolve_device
-from dafoes_ros.learning.training.logs import TrainingLog
+from dafoes_ros.learning.training.logs import CSV_FILE, TENSORBOARD_DIR, TrainingLog
 from dafoes_ros.learning.training.sampling import epoch_sampler
+from dafoes_ros.progress import progress
 
 log = logging.getLogger(__name__)
 
 BEST_CHECKPOINT = 'best.pt'
 LAST_CHECKPOINT = 'last.pt'
+#: What a training run writes into its output folder.
+RUN_FILES = (BEST_CHECKPOINT, LAST_CHECKPOINT, CSV_FILE, TENSORBOARD_DIR)
 AXES = ('x', 'y', 'z')
 
 
@@ -59,12 +62,30 @@ class Artifacts:
 
 @dataclasses.dataclass(frozen=True)
 class TrainResult:
-    """Where the checkpoints went and the best validation error."""
+    """Where the checkpoints went and the best validation error (training error without validation)."""
 
     best_path: Path
     last_path: Path
     best_val_mse: float
     epochs: int
+    #: Whether there was a validation set; if not, ``best_val_mse`` is the best training MSE.
+    validated: bool = True
+
+
+def previous_run(out_dir: Path) -> list[Path]:
+    """The files of an earlier training run in ``out_dir`` (checkpoints, metrics, TensorBoard)."""
+    return [out_dir / name for name in RUN_FILES if (out_dir / name).exists()]
+
+
+def clear_run(out_dir: Path) -> list[Path]:
+    """Delete the files of an earlier training run in ``out_dir`` (nothing else); return them."""
+    files = previous_run(out_dir)
+    for path in files:
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    return files
 
 
 def seed_everything(seed: int) -> None:
@@ -113,6 +134,8 @@ class Trainer:
     ) -> None:
         self.cfg = train_config
         self.ctx = ctx or DistContext(device=resolve_device(train_config.device))
+        #: Progress bars: where stderr is a terminal, on the main process only.
+        self.bars: bool | None = None if self.ctx.is_main else False
         self.out_dir = Path(out_dir)
         self.artifacts = artifacts
         self.visual = VisualConfig.from_dict(artifacts.image_pipeline)  # normalizes uint8 batches
@@ -196,8 +219,8 @@ class Trainer:
         device, config = self.ctx.device, self.model.config
         total = torch.zeros((), device=device)
         steps = 0
-        bar = tqdm(self.train_loader, desc=f'epoch {epoch + 1}/{self.cfg.epochs}', leave=False,
-                   disable=not self.ctx.is_main, dynamic_ncols=True)
+        bar = progress(self.train_loader, desc=f'epoch {epoch + 1}/{self.cfg.epochs}', unit='batch',
+                       leave=False, enabled=self.bars, dynamic_ncols=True)
         for batch in bar:
             images, states, labels = model_inputs(batch, config, device, self.visual)
             with self._autocast():
@@ -238,7 +261,9 @@ class Trainer:
         device, config = self.ctx.device, self.model.config
         sq = torch.zeros(3, device=device)
         count = torch.zeros((), device=device)
-        for batch in tqdm(self.val_loader, desc='validation', leave=False, disable=not self.ctx.is_main):
+        bars = progress(self.val_loader, desc='validation', unit='batch', leave=False,
+                        enabled=self.bars)
+        for batch in bars:
             images, states, labels = model_inputs(batch, config, device, self.visual)
             with self._autocast():
                 pred = self.model(images, states)
@@ -271,11 +296,12 @@ class Trainer:
         tb = None
         if self.ctx.is_main:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            tb = TrainingLog(self.out_dir)
+            tb = TrainingLog(self.out_dir, after_epoch=self.start_epoch)
             log.info('%s; %d processes on %s', describe(self.model), self.ctx.world_size, self.ctx.device)
         try:
             epochs = range(self.start_epoch, self.cfg.epochs)
-            for epoch in tqdm(epochs, desc='training', disable=not self.ctx.is_main, dynamic_ncols=True):
+            bars = progress(epochs, desc='training', unit='epoch', enabled=self.bars, dynamic_ncols=True)
+            for epoch in bars:
                 start = time.perf_counter()
                 train_mse = self.train_epoch(epoch, tb)
                 metrics = {'epoch': epoch + 1, 'train_mse': train_mse, **self.validate()}
@@ -291,4 +317,5 @@ class Trainer:
         finally:
             if tb is not None:
                 tb.close()
-        return TrainResult(best_path, last_path, self.best_val, self.cfg.epochs)
+        return TrainResult(best_path, last_path, self.best_val, self.cfg.epochs,
+                           validated=self.val_loader is not None)

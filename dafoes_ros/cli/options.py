@@ -1,0 +1,93 @@
+"""Command-line options shared by ``dafoes train`` and ``dafoes evaluate``: data sources and the split.
+
+Sources are given as ``--source PATH [--format FORMAT]``, repeated to mix datasets; a
+``--format`` describes the ``--source`` just before it (default ``dafoes``). ``PATH`` is taken
+as it is, ``:`` included. The older ``--source PATH:FORMAT`` still works where it cannot be
+misread: without a ``--format`` after it, when ``FORMAT`` is a format name (``dafoes``,
+``dvrk``) and ``PATH:FORMAT`` is not itself an existing path.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from dafoes_ros.learning.data import PAPER_GROUPS
+from dafoes_ros.learning.data.config import FORMATS, SPLITS
+
+DEFAULT_FORMAT = 'dafoes'
+
+
+class _SourceAction(argparse.Action):
+    """``--source PATH``: one more source, format still open."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        items = list(getattr(namespace, self.dest, None) or [])
+        items.append({'path': str(values), 'format': None})
+        setattr(namespace, self.dest, items)
+
+
+class _FormatAction(argparse.Action):
+    """``--format FORMAT``: the format of the ``--source`` just before."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        items = getattr(namespace, 'source', None) or []
+        if not items or items[-1]['format'] is not None:
+            parser.error(f'{option_string} {values}: give it right after the --source it describes')
+        items[-1]['format'] = values
+
+
+def add_source_arguments(parser: argparse.ArgumentParser, replaces: str) -> None:
+    """``--source PATH`` (repeatable) and ``--format FORMAT`` after each; they replace ``replaces``."""
+    parser.add_argument('--source', action=_SourceAction, default=[], metavar='PATH',
+                        help=f'a dataset folder (repeat to mix datasets); replaces {replaces}')
+    parser.add_argument('--format', action=_FormatAction, choices=FORMATS, metavar='FORMAT',
+                        help=f'format of the --source just before: {" or ".join(FORMATS)} (default '
+                             f'{DEFAULT_FORMAT}); --source PATH:FORMAT also works, unless PATH:FORMAT exists')
+
+
+def source_entry(path: str, fmt: str | None) -> dict[str, str]:
+    """A ``data.sources`` entry from ``--source PATH`` and its ``--format`` (None if none was given)."""
+    if fmt is None:
+        head, sep, tail = path.rpartition(':')
+        if sep and head and tail in FORMATS and not Path(path).exists():
+            return {'path': head, 'format': tail}
+        fmt = DEFAULT_FORMAT
+    return {'path': path, 'format': fmt}
+
+
+def sources_from_args(items: Sequence[dict[str, Any]]) -> list[dict[str, str]]:
+    """The ``data.sources`` entries of the parsed ``--source``/``--format`` options."""
+    return [source_entry(item['path'], item['format']) for item in items]
+
+
+def add_split_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--split``, ``--held-out``, ``--occlude``, ``--augment``: overrides of the data section."""
+    parser.add_argument('--split', choices=SPLITS,
+                        help="clip split of the paper (default: the config's data.split, else random)")
+    parser.add_argument('--held-out', nargs='+', metavar='CLIP',
+                        help='test clips, as SOURCE/CLIP or CLIP; replaces data.held_out_clips '
+                             '(default with the random split: one clip per source, drawn by --seed)')
+    parser.add_argument('--occlude', nargs='*', metavar='GROUP',
+                        help=f'state groups set to 0 ({" ".join(PAPER_GROUPS)} or fine names); replaces '
+                             'data.occlude; given alone, none (default: the config\'s, else none)')
+    parser.add_argument('--augment', action=argparse.BooleanOptionalAction,
+                        help="augment the training set (default: the config's data.augment, else off)")
+
+
+def split_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The data-section overrides of :func:`add_split_arguments`'s options."""
+    out: dict[str, Any] = {}
+    if args.split is not None:
+        out['split'] = args.split
+    if args.held_out is not None:
+        out['held_out_clips'] = list(args.held_out)
+    if args.occlude is not None:
+        out['occlude'] = list(args.occlude)
+    if args.augment is not None:
+        out['augment'] = args.augment
+    return out
