@@ -7,8 +7,8 @@ from typing import Any
 
 import pytest
 from bagcheck import bag_info, mcap_messages, rosbags_messages, stamp_ns, topic_counts
-from recorderdata import MS, SESSION, T0, image_msg, state_msg, write_session
 from mcap.reader import make_reader
+from recorderdata import MS, SESSION, T0, image_msg, state_msg, write_session
 
 from dafoes_ros.errors import BagError
 from dafoes_ros.formats.scene import SESSION_KEYS
@@ -164,7 +164,9 @@ def test_chunks_carry_crcs_and_every_reader_agrees(tmp_path: Path, compression: 
         assert {c.message_encoding for c in summary.channels.values()} == {'cdr'}
         assert all('offered_qos_profiles' in c.metadata for c in summary.channels.values())
         chunks = summary.chunk_indexes
-        assert len(chunks) >= 2 and {c.compression for c in chunks} == {'' if compression == 'none' else compression}
+        assert len(chunks) >= 2 and {c.compression for c in chunks} == {
+            '' if compression == 'none' else compression
+        }
         assert sum(1 for _ in reader.iter_messages()) == 229  # validate_crcs: every chunk checked
         names = [m.name for m in reader.iter_metadata()]
         assert names == ['dafoes_session', 'rosbag2']

@@ -1,169 +1,134 @@
-"""Make a bag readable again after a crash, like ``ros2 bag reindex``.
+"""Repair a damaged bag into a new one; the input is never modified.
 
 A recording killed with SIGKILL (or a power cut) leaves its storage files but no
 ``metadata.yaml`` for the last one, and its last MCAP file without summary or footer,
-possibly ending mid-chunk. :func:`reindex_bag` repairs such a bag in place and never deletes
-recorded data: a truncated ``<name>_N.mcap`` is renamed ``<name>_N.mcap.truncated`` and
-every complete chunk in it is copied, unchanged, into a new, indexed ``<name>_N.mcap``;
-``metadata.yaml`` is then rebuilt from all storage files. ``custom_data`` comes from the
-existing ``metadata.yaml`` when there is one, else from the session metadata the recorder
-stores in each file (:data:`~dafoes_ros.recording.storage.SESSION_RECORD`).
+possibly ending mid-chunk. :class:`~dafoes_ros.recording.bag_reader.BagReader` reads such a
+bag as it is, from an index built in memory. :func:`repair_bag` (``dafoes bag repair IN
+--out OUT``) writes a new, complete bag from it: every message the reader recovers, in
+receive-time order, into MCAP files with chunk CRCs and a ``metadata.yaml`` whose
+``custom_data`` comes from the input's ``metadata.yaml`` or, without one, from the session
+record the recorder stores in each file. A failed repair leaves nothing behind.
 """
 
 from __future__ import annotations
 
-import re
+import shutil
 import sqlite3
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import apsw
-from rosbags.interfaces import (
-    Connection,
-    ConnectionExtRosbag2,
-    MessageDefinition,
-    MessageDefinitionFormat,
-)
+from rosbags.interfaces import Connection, ConnectionExtRosbag2
 from rosbags.rosbag2.errors import ReaderError
-from rosbags.rosbag2.metadata import parse_qos
-from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from dafoes_ros.errors import BagError
-from dafoes_ros.msgs import typestore
-from dafoes_ros.recording.mcap_scan import Channel, Message, Metadata, Schema, is_complete, iter_mcap
-from dafoes_ros.recording.metadata import FileInfo, bag_info, dump_info, read_custom_data, write_metadata
-from dafoes_ros.recording.storage import SESSION_RECORD, StorageFile
-
-#: Suffix given to a truncated MCAP file kept beside its rebuilt copy.
-TRUNCATED_SUFFIX = '.truncated'
-
-_INDEX = re.compile(r'_(\d+)$')
+from dafoes_ros.recording.bag_reader import BagReader, CorruptChunk, message_digest
+from dafoes_ros.recording.bag_writer import BagOptions, BagWriter
+from dafoes_ros.recording.metadata import FileInfo, bag_info, write_metadata
+from dafoes_ros.recording.storage import SESSION_RECORD
 
 
-def reindex_bag(path: Path) -> Path:
-    """Rebuild ``metadata.yaml`` of the bag folder ``path``, repairing truncated MCAP files.
+@dataclass
+class RepairReport:
+    """What :func:`repair_bag` wrote and what it found.
 
-    Works on complete bags too (it then only rewrites ``metadata.yaml``). Storage files are
-    ``*.mcap`` or ``*.db3`` in ``path``, ordered by their ``_N`` split index. The original of
-    every repaired file is kept as ``<file>.truncated``.
-
-    Args:
-        path: The bag folder.
-
-    Returns:
-        The bag folder, now readable by rosbags, ``ros2 bag`` and the ``mcap`` tools.
-
-    Raises:
-        BagError: No storage files, mixed storage kinds, or a file that cannot be read.
+    Attributes:
+        out: The new bag folder.
+        counts: Messages written per topic.
+        warnings: The damage the reader reported on the input.
+        corrupt: Corrupt chunks skipped (``skip_corrupt``).
 
     """
-    bag = Path(path)
-    if not bag.is_dir():
-        raise BagError(f'{bag}: not a bag folder')
-    storage, files = _storage_files(bag)
-    custom = read_custom_data(bag)
+
+    out: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    corrupt: list[CorruptChunk] = field(default_factory=list)
+
+
+def repair_bag(
+    source: Path | str,
+    out: Path | str,
+    *,
+    skip_corrupt: bool = False,
+    options: BagOptions | None = None,
+) -> RepairReport:
+    """Write every readable message of ``source`` into the new bag ``out``.
+
+    Args:
+        source: A bag folder or a single ``.mcap`` / ``.db3`` file; only read.
+        out: The bag folder to create (must not exist).
+        skip_corrupt: Leave out chunks that fail their CRC (else the repair stops).
+        options: Storage of the new bag (default: MCAP, no split, no compression).
+
+    Returns:
+        What was written and what was wrong with ``source``.
+
+    Raises:
+        BagError: ``out`` exists, ``source`` cannot be read, or (without ``skip_corrupt``)
+            a chunk is corrupt; ``out`` is then removed.
+
+    """
+    source, out = Path(source), Path(out)
+    if out.exists():
+        raise BagError(f'{out} exists already, not overwriting')
+    if out.resolve() == source.resolve() or source.resolve() in out.resolve().parents:
+        raise BagError(f'{out}: the repaired bag must go outside {source}')
+    with BagReader(source, skip_corrupt=skip_corrupt) as reader:
+        writer = BagWriter(out, options=options or BagOptions(), custom_data=reader.custom_data)
+        try:
+            writer.open()
+            targets: dict[int, Connection] = {}
+            for conn in reader.all_connections():
+                ext = conn.ext
+                qos = ext.offered_qos_profiles if isinstance(ext, ConnectionExtRosbag2) else []
+                targets[id(conn)] = writer.add_connection(
+                    conn.topic,
+                    conn.msgtype,
+                    msgdef=conn.msgdef,
+                    digest=conn.digest or message_digest(conn.msgtype, conn.msgdef),
+                    qos=qos,
+                )
+            for conn, t_ns, raw in reader.raw_messages():
+                writer.write(targets[id(conn)], t_ns, raw)
+            writer.close()
+        except BaseException:
+            writer.abort()
+            shutil.rmtree(out, ignore_errors=True)
+            raise
+        return RepairReport(out, writer.counts(), list(reader.warnings), reader.corrupt)
+
+
+def sqlite_copy(files: list[Path], dest: Path) -> Path:
+    """Copy sqlite3 storage files into the new folder ``dest`` and give it a ``metadata.yaml``.
+
+    Opening a sqlite3 file that a crash left with an open transaction rolls it back, which
+    writes to the file: this is done on the copy, never on the user's file.
+
+    Returns:
+        ``dest``, a bag folder rosbags can open.
+
+    Raises:
+        BagError: A file cannot be read as sqlite3 storage.
+
+    """
+    dest.mkdir(parents=True)
     infos: list[FileInfo] = []
     connections: dict[tuple[str, str], Connection] = {}
+    custom: dict[str, str] = {}
     for file in files:
-        if storage == 'mcap' and not (file.exists() and is_complete(file)):
-            _rebuild_mcap(file)
-        info, conns, session = _file_stats(file, storage)
-        custom = custom or session
+        copy = dest / file.name
+        for sibling in (file, *(file.with_name(file.name + s) for s in ('-journal', '-wal', '-shm'))):
+            if sibling.exists():
+                shutil.copyfile(sibling, dest / sibling.name)
+        custom = custom or _sqlite_session(copy)
+        info, conns = _sqlite_stats(copy, file)
         infos.append(info)
         for conn in conns:
             connections.setdefault((conn.topic, conn.msgtype), conn)
-    write_metadata(bag, bag_info(storage, list(connections.values()), infos, custom))
-    return bag
-
-
-def _split_index(path: Path) -> int:
-    match = _INDEX.search(path.name.split('.', 1)[0])
-    return int(match.group(1)) if match else 0
-
-
-def _storage_files(bag: Path) -> tuple[str, list[Path]]:
-    mcaps = {p for p in bag.glob('*.mcap')}
-    mcaps |= {
-        p.with_name(p.name.removesuffix(TRUNCATED_SUFFIX)) for p in bag.glob(f'*.mcap{TRUNCATED_SUFFIX}')
-    }
-    dbs = set(bag.glob('*.db3'))
-    if mcaps and dbs:
-        raise BagError(f'{bag}: holds both .mcap and .db3 files; cannot tell which storage it uses')
-    if not mcaps and not dbs:
-        raise BagError(f'{bag}: no .mcap or .db3 storage files')
-    storage = 'mcap' if mcaps else 'sqlite3'
-    return storage, sorted(mcaps or dbs, key=lambda p: (_split_index(p), p.name))
-
-
-def _digest(msgtype: str, msgdef: MessageDefinition) -> str:
-    """RIHS01 hash of ``msgtype``: from the project typestore, else from its definition."""
-    store = typestore()
-    if msgtype in store.fielddefs:
-        return store.hash_rihs01(msgtype)
-    if msgdef.format != MessageDefinitionFormat.MSG:
-        return ''  # rosbag2 leaves the hash empty when it cannot compute one
-    other = get_typestore(Stores.EMPTY)
-    other.register(get_types_from_msg(msgdef.data, msgtype))
-    return other.hash_rihs01(msgtype)
-
-
-def _connection(channel: Channel, schema: Schema | None, where: Path) -> Connection:
-    if schema is None:
-        raise BagError(f'{where}: channel {channel.topic!r} has no schema; cannot recover it')
-    fmt = MessageDefinitionFormat.MSG if schema.encoding == 'ros2msg' else MessageDefinitionFormat.IDL
-    msgdef = MessageDefinition(fmt, schema.data)
-    qos = parse_qos(channel.metadata.get('offered_qos_profiles', '')) if channel.metadata else []
-    return Connection(
-        id=channel.id,
-        topic=channel.topic,
-        msgtype=schema.name,
-        msgdef=msgdef,
-        digest=_digest(schema.name, msgdef),
-        msgcount=0,
-        ext=ConnectionExtRosbag2(serialization_format=channel.message_encoding, offered_qos_profiles=qos),
-        owner=None,
-    )
-
-
-def _rebuild_mcap(file: Path) -> None:
-    """Copy the complete records of a truncated ``file`` into a new ``file``."""
-    kept = file.with_name(file.name + TRUNCATED_SUFFIX)
-    if file.exists():
-        if kept.exists():
-            raise BagError(f'{file}: incomplete, and {kept.name} exists already; move one of them away')
-        file.rename(kept)
-    schemas: dict[int, Schema] = {}
-    connections: dict[int, Connection] = {}
-    session: dict[str, str] = {}
-    out = StorageFile(file.parent, file.name.removesuffix('.mcap'), 'mcap', chunk_interval_s=0)
-    for record in iter_mcap(kept):
-        if isinstance(record, Message):
-            conn = connections.get(record.channel_id)
-            if conn is None:
-                raise BagError(f'{kept}: message on unknown channel {record.channel_id}')
-            out.write(conn, record.log_time, record.data)
-        elif isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            conn = _connection(record, schemas.get(record.schema_id), kept)
-            connections[record.id] = conn
-            out.add_connection(conn, record.metadata.get('offered_qos_profiles', ''))
-        elif isinstance(record, Metadata) and record.name == SESSION_RECORD:
-            session = dict(record.values)
-            out.write_session(session)
-    info = bag_info('mcap', list(connections.values()), [out.info], session)
-    out.close(dump_info(info))
-
-
-def _mcap_session(file: Path) -> dict[str, str]:
-    """The session record at the start of an MCAP file (``{}`` when there is none)."""
-    for record in iter_mcap(file):
-        if isinstance(record, Metadata) and record.name == SESSION_RECORD:
-            return dict(record.values)
-        if isinstance(record, Message):
-            break
-    return {}
+    write_metadata(dest, bag_info('sqlite3', list(connections.values()), infos, custom))
+    return dest
 
 
 def _sqlite_session(file: Path) -> dict[str, str]:
@@ -180,14 +145,13 @@ def _sqlite_session(file: Path) -> dict[str, str]:
         db.close()
 
 
-def _file_stats(file: Path, storage: str) -> tuple[FileInfo, list[Connection], dict[str, str]]:
-    """Counts, time span, connections and session metadata of one complete storage file."""
-    session = _mcap_session(file) if storage == 'mcap' else _sqlite_session(file)
-    reader = McapReader(file) if storage == 'mcap' else Sqlite3Reader(file)
+def _sqlite_stats(file: Path, original: Path) -> tuple[FileInfo, list[Connection]]:
+    """Counts, time span and connections of one sqlite3 storage file."""
+    reader = Sqlite3Reader(file)
     try:
         reader.open()
     except (ReaderError, apsw.Error) as exc:
-        raise BagError(f'{file}: cannot read storage file: {exc}') from None
+        raise BagError(f'{original}: cannot read sqlite3 storage file: {exc}') from None
     try:
         meta = reader.metadata
         info = FileInfo(file.name, meta.start_time, meta.end_time - 1)
@@ -195,7 +159,7 @@ def _file_stats(file: Path, storage: str) -> tuple[FileInfo, list[Connection], d
         for conn in reader.connections:
             key = (conn.topic, conn.msgtype)
             info.counts[key] = info.counts.get(key, 0) + conn.msgcount
-            conns.append(conn._replace(digest=conn.digest or _digest(conn.msgtype, conn.msgdef)))
-        return info, conns, session
+            conns.append(conn._replace(digest=conn.digest or message_digest(conn.msgtype, conn.msgdef)))
+        return info, conns
     finally:
         reader.close()
