@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from dafoes_ros.errors import DatasetError
+
+log = logging.getLogger(__name__)
 
 
 class BadInputError(DatasetError):
@@ -16,16 +19,30 @@ class BadInputError(DatasetError):
 
 @dataclass
 class SkipCounter:
-    """Counts skipped bad input when a reader is configured to skip rather than fail."""
+    """Counts skipped bad input when a reader is configured to skip rather than fail.
+
+    Each skip is logged as a warning with its message (file, line, reason), the first
+    ``log_limit`` of each kind; the rest are counted only (the builder logs the totals).
+    """
 
     skip: bool = False
     counts: dict[str, int] = field(default_factory=dict)
+    log_limit: int = 20
 
     def fail(self, kind: str, message: str) -> None:
         """Raise :class:`BadInputError` with ``message``, or count it under ``kind`` when skipping."""
         if not self.skip:
             raise BadInputError(message)
-        self.counts[kind] = self.counts.get(kind, 0) + 1
+        self.note(kind, message)
+
+    def note(self, kind: str, message: str, n: int = 1) -> None:
+        """Count ``n`` items dropped as a consequence of a skip (never raises)."""
+        seen = self.counts.get(kind, 0)
+        self.counts[kind] = seen + n
+        if seen < self.log_limit:
+            log.warning('skipped (%s): %s', kind, message)
+        elif seen == self.log_limit:
+            log.warning('skipped (%s): further ones are counted, not logged', kind)
 
     @property
     def total(self) -> int:

@@ -25,7 +25,9 @@ class SourceConfig:
         name: Source name in sample metadata (default: the folder name).
         zoom: Zoom towards the tool tip for this source (default: the visual config's). Live
             inference on this source's rig must use the same zoom.
-        reader: Frame/row pairing (reference: ``ReaderOptions(average_rows=7, trim_frames=20)``).
+        reader: Frame/row pairing (reference: ``ReaderOptions(average_rows=7, trim_frames=20,
+            pairing='reference')`` for DaFoEs); options that do not apply to the format
+            (``average_rows`` for dVRK, ``velocities='file'`` for DaFoEs) are refused.
         metadata: Per-clip metadata overrides, ``{clip name or '*': {key: value}}``, e.g. the
             material of the dVRK clips, which their files do not record.
         train_material: Material trained on in the Stiffness split (default: first in order).
@@ -54,6 +56,10 @@ class SourceConfig:
             raise ValueError(f'source {self.path}: weight must be positive, got {self.weight}')
         if self.force_frame not in ('', 'tool', 'base'):
             raise ValueError(f"source {self.path}: force_frame must be 'tool' or 'base'")
+        try:
+            self.reader.check_format(self.format)
+        except ValueError as exc:
+            raise ValueError(f'source {self.path}: {exc}') from None
 
     @property
     def robot_name(self) -> str:

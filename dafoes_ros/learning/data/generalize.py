@@ -4,7 +4,9 @@ Velocities are first-order backward differences at the state rate (paper, "Data
 generalization"): ``v_k = (p_k - p_{k-1}) / dt`` and ``w_k = log(R_k R_{k-1}^T) / dt``, the
 angular velocity in the base frame from the relative rotation of consecutive quaternions
 (not a difference of quaternion components). The first sample of a clip or stream has zero
-velocity, so offline and live values agree sample for sample.
+velocity, so offline and live values agree sample for sample. The same differences fill the
+velocity slots of 54-slot sources (dVRK) by default (:func:`recompute_velocities`), so a mixed
+set holds one definition; a row after a skipped one differences over the gap (its true ``dt``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from dafoes_ros.learning.data.layout import (
     ANGULAR_VELOCITY,
     DAFOES_TO_STATE,
     LINEAR_VELOCITY,
+    ORIENTATION,
+    POSITION,
     STATE_SIZE,
 )
 
@@ -36,6 +40,36 @@ def angular_velocity(q_prev: np.ndarray, q_next: np.ndarray, dt: np.ndarray | fl
     return rel.as_rotvec() / np.asarray(dt, dtype=np.float64).reshape(-1, 1)
 
 
+def pose_velocities(positions: np.ndarray, quaternions: np.ndarray,
+                    times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear and angular velocity of a pose sequence for every row (first row zero).
+
+    The one definition used for every source (DaFoEs rows, dVRK rows with
+    ``velocities='recompute'``, the live stream).
+
+    Args:
+        positions: (N, 3) positions.
+        quaternions: (N, 4) orientations (x, y, z, w).
+        times_s: (N,) strictly increasing times in seconds.
+
+    Raises:
+        ValueError: times not strictly increasing (the message gives the first bad row).
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    times_s = np.asarray(times_s, dtype=np.float64)
+    lin = np.zeros((len(positions), 3))
+    ang = np.zeros((len(positions), 3))
+    if len(positions) < 2:
+        return lin, ang
+    dt = np.diff(times_s)
+    if np.any(dt <= 0):
+        row = int(np.argmax(dt <= 0)) + 1
+        raise ValueError(f'timestamps not strictly increasing at row {row}')
+    lin[1:] = np.diff(positions, axis=0) / dt[:, None]
+    ang[1:] = angular_velocity(quaternions[:-1], quaternions[1:], dt)
+    return lin, ang
+
+
 def velocities(states: np.ndarray, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Linear and angular velocity of the robot pose for every row (first row zero).
 
@@ -44,20 +78,20 @@ def velocities(states: np.ndarray, times_s: np.ndarray) -> tuple[np.ndarray, np.
         times_s: (N,) strictly increasing times in seconds.
     """
     states = _check_rows(states)
-    times_s = np.asarray(times_s, dtype=np.float64)
-    lin = np.zeros((len(states), 3))
-    ang = np.zeros((len(states), 3))
-    if len(states) < 2:
-        return lin, ang
-    dt = np.diff(times_s)
-    if np.any(dt <= 0):
-        row = int(np.argmax(dt <= 0)) + 1
-        raise ValueError(f'timestamps not strictly increasing at row {row}')
-    pos = states[:, ROBOT_POSITION]
-    quat = states[:, ROBOT_ORIENTATION]
-    lin[1:] = np.diff(pos, axis=0) / dt[:, None]
-    ang[1:] = angular_velocity(quat[:-1], quat[1:], dt)
-    return lin, ang
+    return pose_velocities(states[:, ROBOT_POSITION], states[:, ROBOT_ORIENTATION], times_s)
+
+
+def recompute_velocities(states: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+    """(N, 54) generalized states with the velocity slots recomputed from their pose slots.
+
+    Gives a 54-slot source (dVRK) the velocities DaFoEs rows get (:func:`pose_velocities`).
+    """
+    out = np.array(states, dtype=np.float64)
+    if out.ndim != 2 or out.shape[1] != STATE_SIZE:
+        raise ValueError(f'expected an (N, {STATE_SIZE}) array of states, got shape {out.shape}')
+    out[:, LINEAR_VELOCITY], out[:, ANGULAR_VELOCITY] = pose_velocities(
+        out[:, POSITION], out[:, ORIENTATION], times_s)
+    return out
 
 
 def to_generalized(states: np.ndarray, lin: np.ndarray, ang: np.ndarray) -> np.ndarray:

@@ -112,9 +112,13 @@ def write_dafoes_scene(folder: Path, n_frames: int = 12, *, metadata: dict[str, 
 
 
 def write_original_scene(folder: Path, n_frames: int = 12, rows_per_frame: int = 7, *,
-                         width: int = 64, height: int = 48, seed: int = 0) -> Path:
-    """A scene folder in the original public layout (no timestamps, ``RGB_frames/NNN.png``)."""
-    n_rows = n_frames * rows_per_frame
+                         width: int = 64, height: int = 48, seed: int = 0, n_rows: int | None = None) -> Path:
+    """A scene folder in the original public layout (no timestamps, ``RGB_frames/NNN.png``).
+
+    ``n_rows`` (default ``n_frames * rows_per_frame``) gives any ratio, e.g. 200 rows for 30
+    frames (the rig's 200 Hz / 30 Hz).
+    """
+    n_rows = n_frames * rows_per_frame if n_rows is None else n_rows
     table = np.hstack([robot_states(n_rows, seed=seed), forces_of(n_rows)])
     header = ','.join([*STATE_COLUMNS, *FORCE_COLUMNS])
     lines = [header, *(','.join(f'{v:.12g}' for v in row) for row in table)]
