@@ -7,16 +7,35 @@
   Each frame takes the first label row at or after its timestamp (the sample's stamp comes
   after all it holds, as live inference sees it: :mod:`dafoes_ros.core.alignment`); the
   tool-tip zoom uses the tool position of the latest row at or before the frame (what the
-  live estimator knows when the frame arrives).
+  live estimator knows when the frame arrives). Stamps are parsed as integers (no float
+  rounding of nanoseconds).
 * DaFoEs, original public layout: ``labels.csv`` of 26 + 3 columns without time, frames
-  ``RGB_frames/*.png``; frame ``i`` takes row ``i * (rows // frames)`` (the reference's rule),
-  rows are at ``state_rate_hz``; material, geometry, structure, colour and position come from
-  the folder name (``E_P_S_P_C``).
-* dVRK (Chua et al.): ``labels_N.txt`` rows ``time, 54 state values, 3 forces``, one per image
-  ``imageset_N/img_K.jpg``.
+  ``RGB_frames/*.png``, rows at ``state_rate_hz``. Without stamps frame ``i`` of ``F`` takes
+  row ``ceil(i * R / F)`` of ``R`` (:func:`ratio_rows`): the first row at or after the frame
+  when both streams span the clip, the converter layout's rule. Ceil rather than floor or
+  round for that reason; any of them stays within one row (5 ms), where the reference's
+  ``i * (R // F)`` (``pairing='reference'``, kept only to reproduce it) falls behind by up to
+  ``F * frac(R / F)`` rows: 10 % of a clip at 200 Hz / 30 Hz. Material, geometry, structure,
+  colour and position come from the folder name (``E_P_S_P_C``).
+* dVRK (Chua et al.): ``labels_N.txt`` rows ``time (s), 54 state values, 3 forces``; row ``r``
+  (the ``r``-th line) is ``imageset_N/img_r.jpg``.
 
-Options reproduce the reference: ``average_rows=7`` averages 7 rows from the aligned one on,
-``trim_frames=20`` drops 20 frames at both ends of a clip.
+Skipped rows never shift a label (``skip_bad``): a bad row keeps its place — its stamp where
+it reads (else it stands for the stamp gap to the next good row), its position among the rows
+in the positional layouts, where a blank line inside the table also holds a row. The frames
+paired with it are dropped and counted (``frames_of_bad_rows``); every other frame keeps its
+label and state. Each skip is logged with the file, the line, the column and the reason. A row
+right after a skipped one has its velocity differenced over the gap (its true ``dt``).
+
+Velocities: one definition for every source by default. DaFoEs rows get first-order
+differences of the pose (:mod:`.generalize`); dVRK rows get the same differences over their
+time column (``velocities='recompute'``), or keep the file's values (``velocities='file'``).
+Joint velocities stay as recorded (the dVRK's; zero for DaFoEs, which records none).
+
+Options reproduce the reference: ``average_rows=7`` averages 7 rows from the paired one on
+(DaFoEs only: refused for dVRK clips, which have one row per image; a skipped row is left out
+of the mean rather than replaced by the next), ``trim_frames=20`` drops 20 frames at both ends
+of a clip (by position, before frames of skipped rows are dropped), ``pairing='reference'``.
 """
 
 from __future__ import annotations
