@@ -9,6 +9,7 @@ from typing import Any
 
 from dafoes_ros.recording.converter import ConversionError, ConversionResult, ConvertConfig, convert_bag
 from dafoes_ros.recording.frames import PNG_ENCODERS
+from dafoes_ros.recording.mapping import MappingError, load_mapping
 from dafoes_ros.recording.metadata import read_custom_data
 from dafoes_ros.recording.scene_writer import scene_name
 
@@ -27,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ):
         default = getattr(_DEFAULTS, f'{name}_topic')
         parser.add_argument(f'--{name}-topic', default=default, help=f'{text} topic (default {default})')
+    parser.add_argument('--mapping', type=Path, metavar='YAML',
+                        help='topic mapping for another rig\'s bag (config/mappings/: dvrk_realsense.yaml, '
+                             'template.yaml); replaces the --*-topic options')
     parser.add_argument('--camera-rate', type=float, help='nominal camera rate (Hz) for gap detection')
     parser.add_argument('--state-rate', type=float, help='nominal state rate (Hz) for gap detection')
     parser.add_argument('--frame-tolerance-ms', type=float, default=_DEFAULTS.frame_tolerance_ms,
@@ -44,8 +48,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> ConvertConfig:
-    """The converter options named by the command line."""
+    """The converter options named by the command line.
+
+    Raises:
+        MappingError: ``--mapping`` together with a ``--*-topic`` option, or a bad mapping file.
+
+    """
+    mapping = None
+    if args.mapping is not None:
+        given = [f'--{name}-topic' for name in ('state', 'force', 'image', 'info')
+                 if getattr(args, f'{name}_topic') != getattr(_DEFAULTS, f'{name}_topic')]
+        if given:
+            raise MappingError(f'--mapping names the topics; drop {", ".join(given)}')
+        mapping = load_mapping(args.mapping)
     return ConvertConfig(
+        mapping=mapping,
         state_topic=args.state_topic,
         force_topic=args.force_topic,
         image_topic=args.image_topic,
@@ -98,7 +115,6 @@ def run(args: argparse.Namespace) -> int:
     """Convert every bag; print and return 0 when all converted."""
     config = config_from_args(args)
     _check_names(list(args.bags))
-    args.out.mkdir(parents=True, exist_ok=True)
     for bag in args.bags:
         result = convert_bag(bag, args.out, config)
         sys.stdout.write(summary(result) + '\n')

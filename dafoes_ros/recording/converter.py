@@ -13,10 +13,17 @@ distant row. The camera pose comes from the bag's static transforms (``/tf_stati
 camera node publishes the calibration): ``base_frame`` -> the CameraInfo frame, composed
 along the static tree; a bag without it gives a scene without ``camera_extrinsics`` (warned).
 The folder is built under a hidden ``.partial`` name and renamed when complete.
+
+Which topics and fields are the state, the label and the frames is a
+:class:`~dafoes_ros.recording.mapping.TopicMapping`: by default the rig's own topics (the
+``dafoes_msgs/RigState`` state); a mapping file assembles the state of another rig's bag
+from standard messages (``JointState``, ``PoseStamped``, TF, ...), takes ``CompressedImage``
+frames, and with ``layout: generalized`` writes the 54-slot dVRK layout instead of a scene.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -41,7 +48,17 @@ from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.msgs import stamp_to_ns
 from dafoes_ros.nodes import topics
 from dafoes_ros.recording.bag_reader import BagReader
-from dafoes_ros.recording.frames import PNG_ENCODERS, PngPool, image_pixels
+from dafoes_ros.recording.frames import PNG_ENCODERS, PngPool, frame_pixels
+from dafoes_ros.recording.mapping import (
+    INFO_TYPE,
+    TF_TYPE,
+    SampledSource,
+    TopicMapping,
+    assemble,
+    check_bag,
+    extract,
+    tf_values,
+)
 from dafoes_ros.recording.scene_writer import (
     frame_file,
     scene_name,
@@ -50,12 +67,6 @@ from dafoes_ros.recording.scene_writer import (
     write_labels,
     write_scene_yaml,
 )
-
-STATE_TYPE = 'dafoes_msgs/msg/RigState'
-FORCE_TYPE = 'geometry_msgs/msg/WrenchStamped'
-IMAGE_TYPE = 'sensor_msgs/msg/Image'
-INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
-TF_TYPE = 'tf2_msgs/msg/TFMessage'
 
 
 class ConversionError(BagError):
@@ -88,6 +99,19 @@ class ConvertConfig:
     workers: int = 0
     overwrite: bool = False
     progress: bool = True
+    #: Which topics and fields fill the state, label and frames (None: the rig's own topics,
+    #: the ``*_topic`` fields above; see :mod:`dafoes_ros.recording.mapping`).
+    mapping: TopicMapping | None = None
+
+    def topic_mapping(self) -> TopicMapping:
+        """The mapping in force: ``mapping``, or the native one of the ``*_topic`` fields."""
+        if self.mapping is not None:
+            return self.mapping
+        return TopicMapping(clock=self.state_topic, force_topic=self.force_topic,
+                            image_topic=self.image_topic, info_topic=self.info_topic,
+                            tf_static_topic=self.tf_static_topic,
+                            base_frame=self.base_frame, camera_frame=self.camera_frame,
+                            source='the rig topics (--state-topic ...)')
 
     def __post_init__(self) -> None:
         positive = ('frame_tolerance_ms', 'force_tolerance_ms', 'camera_rate_hz', 'state_rate_hz')
@@ -194,20 +218,26 @@ def convert_bag(bag: Path, out_dir: Path, config: ConvertConfig | None = None) -
 
     """
     cfg = config or ConvertConfig()
+    m = cfg.topic_mapping()
     with BagReader(Path(bag)) as reader:
-        conns = {
-            'state': reader.connections(cfg.state_topic, (STATE_TYPE,)),
-            'force': reader.connections(cfg.force_topic, (FORCE_TYPE,)),
-            'image': reader.connections(cfg.image_topic, (IMAGE_TYPE,)),
-        }
+        available = {name: t.msgtype for name, t in reader.topics.items()}
+        for topic in m.topics():  # a type the bag cannot decode is named first
+            if topic in available:
+                reader.connections(topic, (available[topic],))
+        check_bag(m, available, str(reader.path))
+        conns = {topic: reader.connections(topic, (available[topic],)) for topic in m.topics()}
+        if m.clock not in conns:
+            conns[m.clock] = reader.connections(m.clock, (available[m.clock],))
         warnings = list(reader.warnings)
-        if cfg.info_topic in reader.topics:
-            conns['info'] = reader.connections(cfg.info_topic, (INFO_TYPE,))
+        if m.info_topic in reader.topics:
+            conns[m.info_topic] = reader.connections(m.info_topic, (INFO_TYPE,))
         else:
-            warnings.append(f'no camera info topic {cfg.info_topic}: scene has no intrinsics')
-        if cfg.tf_static_topic in reader.topics:
-            conns['tf'] = reader.connections(cfg.tf_static_topic, (TF_TYPE,))
+            warnings.append(f'no camera info topic {m.info_topic or "(none in the mapping)"}: '
+                            'scene has no intrinsics')
+        if m.tf_static_topic in reader.topics:
+            conns.setdefault(m.tf_static_topic, reader.connections(m.tf_static_topic, (TF_TYPE,)))
         custom = reader.custom_data
+        created = not Path(out_dir).exists()
         final, partial = _prepare_output(Path(out_dir), scene_name(custom, Path(bag)), cfg.overwrite)
         try:
             result = _convert(reader, conns, cfg, partial, warnings)
@@ -222,6 +252,8 @@ def convert_bag(bag: Path, out_dir: Path, config: ConvertConfig | None = None) -
             partial.rename(final)
         except BaseException:
             shutil.rmtree(partial, ignore_errors=True)
+            if created and not any(Path(out_dir).iterdir()):
+                Path(out_dir).rmdir()  # a failed run leaves nothing behind
             raise
     return ConversionResult(scene_dir=final, report=result)
 
@@ -230,53 +262,87 @@ def convert_bag(bag: Path, out_dir: Path, config: ConvertConfig | None = None) -
 class _Collected:
     """What one pass over the bag gathered (frames are on disk under provisional names)."""
 
+    mapping: TopicMapping
     states: _Stamps
     forces: _Stamps
     frames: _Stamps
     state_rows: list[np.ndarray] = field(default_factory=list)
     force_rows: list[tuple[float, float, float]] = field(default_factory=list)
+    #: Mapped state: each source's samples (the rows are assembled after the pass).
+    sources: list[SampledSource] = field(default_factory=list)
     camera: dict[str, Any] | None = None
     #: Static transforms: child frame -> (parent frame, [x y z qx qy qz qw]).
     static: StaticTree = field(default_factory=dict)
 
-    def add(self, kind: str, msg: Any, recv_ns: int, pool: PngPool, frames_dir: Path) -> None:
-        if kind == 'state':
+    def add(self, topic: str, msg: Any, recv_ns: int, pool: PngPool, frames_dir: Path) -> None:
+        m = self.mapping
+        if topic == m.clock:
             self.states.add(msg, recv_ns)
-            self.state_rows.append(rig_state_vector(msg))
-        elif kind == 'force':
+            if m.native:
+                self.state_rows.append(rig_state_vector(msg))
+        for sampled in self.sources:
+            s = sampled.source
+            if s.topic != topic:
+                continue
+            if s.tf is not None:
+                for stamp, values in tf_values(msg, *s.tf):
+                    sampled.stamps.append(stamp or recv_ns)
+                    sampled.values.append(values * s.scale)
+            else:
+                header = getattr(msg, 'header', None)
+                sampled.stamps.append((stamp_to_ns(header.stamp) if header is not None else 0) or recv_ns)
+                sampled.values.append(extract(msg, s, m.layout))
+        if topic == m.force_topic:
             self.forces.add(msg, recv_ns)
             f = msg.wrench.force
-            self.force_rows.append((f.x, f.y, f.z))
-        elif kind == 'image':
+            sign = m.force_sign
+            self.force_rows.append((sign[0] * f.x, sign[1] * f.y, sign[2] * f.z))
+        elif topic == m.image_topic:
             index = len(self.frames.stamps)
-            pixels, conversion = image_pixels(msg, f'{self.frames.topic} frame {index}')
+            pixels, conversion = frame_pixels(msg, f'{self.frames.topic} frame {index}')
             self.frames.add(msg, recv_ns)
-            pool.submit(frames_dir / _raw_name(index), pixels, conversion)
-        elif kind == 'tf':
+            pool.submit(frames_dir / _raw_name(index, m.layout), pixels, conversion)
+        elif topic == m.tf_static_topic:
             add_transforms(self.static, msg.transforms)
-        elif self.camera is None:
+        elif topic == m.info_topic and self.camera is None:
             self.camera = _camera(msg)
 
+    def assemble_states(self, warnings: list[str]) -> None:
+        """Mapped state: one row per clock stamp from every source; incomplete rows dropped."""
+        if self.mapping.native:
+            return
+        m = self.mapping
+        rows, complete, missing = assemble(np.asarray(self.states.stamps, dtype=np.int64), self.sources,
+                                           m.layout, _ns(m.tolerance_ms))
+        for name, n in missing.items():
+            warnings.append(f'{n} state rows of {len(rows)} dropped: no sample of {name} within '
+                            f'{m.tolerance_ms} ms before them')
+        stamps = [t for t, ok in zip(self.states.stamps, complete, strict=True) if ok]
+        kept = _Stamps(self.states.topic, stamps, self.states.zero)
+        self.states, self.state_rows = kept, list(rows[complete])
 
-def _raw_name(arrival: int) -> str:
-    return f'raw_{arrival:06d}.png'
+
+def _raw_name(arrival: int, layout: str = 'rig') -> str:
+    return f'raw_{arrival:06d}.{"jpg" if layout == "generalized" else "png"}'
 
 
 def _collect(
     reader: BagReader, conns: dict[str, list[Any]], cfg: ConvertConfig, frames_dir: Path
 ) -> _Collected:
     """Read the bag once: stamps and rows in memory, frames written as they come."""
-    kinds = {id(c): kind for kind, cs in conns.items() for c in cs}
-    data = _Collected(_Stamps(cfg.state_topic), _Stamps(cfg.force_topic), _Stamps(cfg.image_topic))
-    all_conns = [c for cs in conns.values() for c in cs]
+    m = cfg.topic_mapping()
+    data = _Collected(m, _Stamps(m.clock), _Stamps(m.force_topic), _Stamps(m.image_topic),
+                      sources=[SampledSource(s) for s in m.state])
+    all_conns = list({id(c): c for cs in conns.values() for c in cs}.values())
     total = sum(c.msgcount for c in all_conns)
+    encoder = 'jpeg' if m.layout == 'generalized' else cfg.png_encoder
     with (
-        PngPool(encoder=cfg.png_encoder, level=cfg.png_level, workers=cfg.workers) as pool,
+        PngPool(encoder=encoder, level=cfg.png_level, workers=cfg.workers) as pool,
         tqdm(total=total, unit='msg', desc=reader.path.name, disable=not cfg.progress) as bar,
     ):
         for conn, recv_ns, msg in reader.messages(all_conns):
             try:
-                data.add(kinds[id(conn)], msg, recv_ns, pool, frames_dir)
+                data.add(conn.topic, msg, recv_ns, pool, frames_dir)
             except (AttributeError, TypeError, ValueError) as exc:
                 raise ConversionError(
                     f'{reader.path}: {conn.msgtype} on {conn.topic!r} received at {recv_ns} ns lacks '
@@ -289,43 +355,52 @@ def _collect(
 def _convert(
     reader: BagReader, conns: dict[str, list[Any]], cfg: ConvertConfig, scene: Path, warnings: list[str]
 ) -> dict[str, Any]:
+    m = cfg.topic_mapping()
     data = _collect(reader, conns, cfg, scene_paths(scene)['frames_dir'])
-    if 'info' in conns and data.camera is None:
-        warnings.append(f'camera info topic {cfg.info_topic} has no messages: no intrinsics')
-    extrinsics = _extrinsics(cfg, data, warnings)
+    data.assemble_states(warnings)
+    if m.info_topic in conns and data.camera is None:
+        warnings.append(f'camera info topic {m.info_topic} has no messages: no intrinsics')
+    extrinsics = _extrinsics(m, data, warnings)
     report = _align_and_write(scene, cfg, warnings, data)
     report['camera'] = data.camera
     report['camera_extrinsics'] = extrinsics
     report['read_from'] = str(reader.path)
     report['reindexed'] = reader.reindexed
+    report['mapping'] = {'source': m.source, 'layout': m.layout, 'clock': m.clock,
+                         'force': {'topic': m.force_topic, 'frame': m.force_frame,
+                                   'sign': list(m.force_sign)},
+                         'image': m.image_topic}
     return report
 
 
-def _extrinsics(cfg: ConvertConfig, data: _Collected, warnings: list[str]) -> dict[str, Any] | None:
+def _extrinsics(m: TopicMapping, data: _Collected, warnings: list[str]) -> dict[str, Any] | None:
     """``camera_extrinsics`` of the scene from the static transforms; None (and a warning) without."""
-    camera = cfg.camera_frame or (data.camera or {}).get('frame_id', '')
-    where = f'static transforms on {cfg.tf_static_topic}'
+    camera = m.camera_frame or (data.camera or {}).get('frame_id', '')
+    where = f'static transforms on {m.tf_static_topic}'
     if not camera:
         warnings.append('no camera frame (no CameraInfo frame id, no camera_frame): no camera extrinsics')
         return None
     if not data.static:
         warnings.append(f'no {where}: scene has no camera extrinsics')
         return None
+    if not m.base_frame:
+        warnings.append('the mapping names no extrinsics.base frame: scene has no camera extrinsics')
+        return None
     try:
-        t = static_transform(data.static, cfg.base_frame, camera)
+        t = static_transform(data.static, m.base_frame, camera)
     except KinematicsError as exc:
         raise ConversionError(f'{where}: {exc}') from None
     if t is None:
         warnings.append(
-            f'{where} do not link {cfg.base_frame} to {camera} (child frames: {sorted(data.static)}): '
+            f'{where} do not link {m.base_frame} to {camera} (child frames: {sorted(data.static)}): '
             'scene has no camera extrinsics'
         )
         return None
     return {
         'T_base_camera': [round(float(v), 12) for v in t.reshape(-1)],
-        'base_frame': cfg.base_frame,
+        'base_frame': m.base_frame,
         'camera_frame': camera,
-        'source': cfg.tf_static_topic,
+        'source': m.tf_static_topic,
     }
 
 
@@ -359,10 +434,15 @@ def _align_and_write(
         )
     paths = scene_paths(scene)
     kept = frames.order[match]
-    _renumber_frames(paths['frames_dir'], kept, len(frame_stamps.stamps))
     state_rows = np.asarray(data.state_rows)[states.order][labelled]
-    write_labels(paths['labels'], row_stamps, state_rows, force_at[labelled])
-    write_frames_index(paths['frames'], frames.stamps[match])
+    if data.mapping.layout == 'generalized':
+        rows = next_indices(frames.stamps[match], row_stamps, _ns(cfg.frame_tolerance_ms))
+        _write_generalized(scene, paths['frames_dir'], kept, len(frame_stamps.stamps),
+                           row_stamps[rows] - row_stamps[0], state_rows[rows], force_at[labelled][rows])
+    else:
+        _renumber_frames(paths['frames_dir'], kept, len(frame_stamps.stamps))
+        write_labels(paths['labels'], row_stamps, state_rows, force_at[labelled])
+        write_frames_index(paths['frames'], frames.stamps[match])
     return {
         'start_ns': int(row_stamps[0]),
         'end_ns': int(row_stamps[-1]),
@@ -383,6 +463,25 @@ def _align_and_write(
         'tolerances_ms': {'frame_to_state': cfg.frame_tolerance_ms, 'force_to_state': cfg.force_tolerance_ms},
         'warnings': list(warnings),
     }
+
+
+def _write_generalized(scene: Path, frames_dir: Path, kept: np.ndarray, received: int, times_ns: np.ndarray,
+                       states: np.ndarray, forces: np.ndarray) -> None:
+    """The dVRK layout: ``labels_0.txt`` (time in s, 54 state values, 3 forces: one row per
+    frame) and ``imageset_0/img_K.jpg`` for row K."""
+    images = scene / 'imageset_0'
+    images.mkdir()
+    keep = set(int(k) for k in kept)
+    for arrival in range(received):
+        if arrival not in keep:
+            (frames_dir / _raw_name(arrival, 'generalized')).unlink()
+    for index, arrival in enumerate(kept):
+        os.replace(frames_dir / _raw_name(int(arrival), 'generalized'), images / f'img_{index}.jpg')
+    frames_dir.rmdir()
+    table = np.hstack([times_ns[:, None] * 1e-9, states, forces])
+    text = io.StringIO()
+    np.savetxt(text, table, fmt='%.12g', delimiter=',')
+    (scene / 'labels_0.txt').write_text(text.getvalue(), encoding='utf-8')
 
 
 def _renumber_frames(frames_dir: Path, kept: np.ndarray, received: int) -> None:

@@ -1,4 +1,4 @@
-"""Camera frames: ``sensor_msgs/Image`` to pixel arrays, and fast parallel PNG writing."""
+"""Camera frames: ``sensor_msgs/Image`` and ``CompressedImage`` to pixel arrays, fast parallel PNG writing."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ from dafoes_ros.errors import BagError
 
 #: PNG encoders: fpng (fast lossless deflate for 3/4-channel frames) or OpenCV's libpng.
 PNG_ENCODERS = ('fpng', 'opencv')
+#: JPEG quality of frames written in the dVRK layout (its format; lossy).
+JPEG_QUALITY = 95
 
 #: Conversions whose source is in RGB(A) order, the order fpng expects.
 _RGB_SOURCES = {cv2.COLOR_RGB2BGR, cv2.COLOR_RGBA2BGRA}
@@ -68,6 +70,26 @@ def image_pixels(msg: Any, where: str) -> tuple[np.ndarray, int | None]:
     return rows.reshape(shape), conversion
 
 
+def frame_pixels(msg: Any, where: str) -> tuple[np.ndarray, int | None]:
+    """Pixels of a ``sensor_msgs/Image`` (:func:`image_pixels`) or ``sensor_msgs/CompressedImage``
+    (JPEG or PNG, decoded: BGR or grey, so no conversion).
+
+    Raises:
+        FrameError: An unsupported encoding, or compressed data that does not decode.
+
+    """
+    if hasattr(msg, 'encoding'):
+        return image_pixels(msg, where)
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if image is None:
+        raise FrameError(f'{where}: compressed image (format {str(msg.format)!r}, {data.size} bytes) '
+                         'does not decode')
+    if image.dtype != np.uint8:
+        raise FrameError(f'{where}: compressed image of {image.dtype} pixels; 8-bit images only')
+    return image, None
+
+
 def png_params(level: int) -> list[int]:
     """OpenCV PNG options for zlib ``level`` (0-9).
 
@@ -111,20 +133,28 @@ def write_fpng(path: Path, pixels: np.ndarray, conversion: int | None, params: l
         raise FrameError(f'cannot write {path}: {exc.strerror}') from None
 
 
+def write_jpeg(path: Path, pixels: np.ndarray, conversion: int | None, params: list[int]) -> None:
+    """Write ``pixels`` as a JPEG at :data:`JPEG_QUALITY` (the dVRK layout's frames)."""
+    image = cv2.cvtColor(pixels, conversion) if conversion is not None else np.ascontiguousarray(pixels)
+    if not cv2.imwrite(str(path), image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
+        raise FrameError(f'cannot write {path}')
+
+
 class PngPool:
     """Write PNGs on a thread pool, with bounded memory.
 
     ``encoder`` 'fpng' (default) is about 20x faster than libpng's fastest level at a similar
-    size; 'opencv' uses libpng at zlib ``level`` (OpenCV releases the GIL, fpng does not).
+    size; 'opencv' uses libpng at zlib ``level`` (OpenCV releases the GIL, fpng does not);
+    'jpeg' writes JPEGs instead (the dVRK layout).
     Use as a context manager; :meth:`submit` blocks when ``2 * workers`` writes are pending,
     and leaving the context waits for every write and re-raises the first failure.
     """
 
     def __init__(self, *, encoder: str = 'fpng', level: int = 1, workers: int = 0) -> None:
-        if encoder not in PNG_ENCODERS:
+        if encoder not in (*PNG_ENCODERS, 'jpeg'):
             raise FrameError(f'PNG encoder must be one of {PNG_ENCODERS}, got {encoder!r}')
         self.params = png_params(level)
-        self._write = write_fpng if encoder == 'fpng' else write_png
+        self._write = {'fpng': write_fpng, 'opencv': write_png, 'jpeg': write_jpeg}[encoder]
         self.workers = workers or max(1, os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix='png')
         self._pending: deque[Future[None]] = deque()
