@@ -1,5 +1,5 @@
 """A real ``dafoes record --realtime`` process: SIGKILL leaves a bag readable to its last chunk
-(after reindexing); SIGTERM and SIGINT close it cleanly."""
+(as it is, and after ``repair_bag`` into a new bag); SIGTERM and SIGINT close it cleanly."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ import yaml
 from bagcheck import bag_info, complete_messages, mcap_messages, rosbags_messages, stamp_ns, topic_counts
 
 from dafoes_ros.nodes import topics
+from dafoes_ros.recording.bag_reader import BagReader
 from dafoes_ros.recording.mcap_scan import is_complete
-from dafoes_ros.recording.reindex import TRUNCATED_SUFFIX, reindex_bag
+from dafoes_ros.recording.reindex import repair_bag
 
 REPO = Path(__file__).resolve().parents[1]
 CHUNK_INTERVAL_S = 0.25
@@ -79,8 +80,13 @@ def test_sigkilled_recording_is_readable_up_to_its_last_chunk(tmp_path: Path, st
     if storage == 'mcap':
         assert not is_complete(file)
         on_disk = complete_messages(file)  # mcap's own reader, up to the cut
-        size = file.stat().st_size
-    assert reindex_bag(bag) == bag
+    before = sorted((p.name, p.stat().st_size) for p in bag.iterdir())
+    with BagReader(bag) as reader:
+        assert any('no metadata.yaml' in w for w in reader.warnings)
+        direct = [(c.topic, t) for c, t, _ in reader.raw_messages()]
+    repaired = repair_bag(bag, tmp_path / 'repaired').out
+    assert sorted((p.name, p.stat().st_size) for p in bag.iterdir()) == before  # input untouched
+    bag = repaired
 
     messages = rosbags_messages(bag)  # every message decodes
     counts = topic_counts(messages)
@@ -101,17 +107,18 @@ def test_sigkilled_recording_is_readable_up_to_its_last_chunk(tmp_path: Path, st
     assert info['version'] == 9 and info['message_count'] == len(messages)
     assert info['custom_data']['material'] == 'ecoflex_00_30' and info['custom_data']['operator'] == 'tester'
     if storage == 'mcap':
-        assert [(t, s) for t, s, _ in on_disk] == [(t, s) for t, s, _ in messages]
+        assert [(t, s) for t, s, _ in on_disk] == [(t, s) for t, s, _ in messages] == direct
         assert topic_counts(mcap_messages(bag)) == counts
-        kept = bag / f'rec_0.mcap{TRUNCATED_SUFFIX}'
-        assert kept.stat().st_size == size
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_and_sigint_close_the_bag_with_nothing_lost(tmp_path: Path, sig: int) -> None:
     bag, status, stdout = _record_and_signal(tmp_path, 'mcap', sig)
     assert status == 0 and '(interrupted)' in stdout
-    assert is_complete(bag / 'rec_0.mcap') and not list(bag.glob(f'*{TRUNCATED_SUFFIX}'))
+    assert is_complete(bag / 'rec_0.mcap') and sorted(p.name for p in bag.iterdir()) == [
+        'metadata.yaml',
+        'rec_0.mcap',
+    ]
     counts = topic_counts(rosbags_messages(bag))
     for topic, count in counts.items():
         assert f'{topic}' in stdout and f'{count:>7d} recorded / {count} published' in stdout
