@@ -32,6 +32,22 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
+from dafoes_ros.formats.generalized import (  # noqa: F401  (re-exported: the layout of the learning side)
+    ANGULAR_VELOCITY,
+    DESIRED_JOINTS,
+    DESIRED_TORQUES,
+    FINE_GROUPS,
+    FORCE_SENSOR,
+    FORCE_SENSOR_FORCE,
+    FORCE_SENSOR_TORQUE,
+    JOINT_TORQUES,
+    JOINT_VELOCITIES,
+    JOINTS,
+    LINEAR_VELOCITY,
+    ORIENTATION,
+    POSITION,
+    STATE_SIZE,
+)
 from dafoes_ros.formats.scene import (
     HAPTIC_JOINTS,
     HAPTIC_ORIENTATION,
@@ -39,37 +55,6 @@ from dafoes_ros.formats.scene import (
     ROBOT_JOINTS,
     ROBOT_ORIENTATION,
     ROBOT_POSITION,
-)
-
-STATE_SIZE = 54
-
-FORCE_SENSOR = slice(0, 6)
-FORCE_SENSOR_FORCE = slice(0, 3)
-FORCE_SENSOR_TORQUE = slice(3, 6)
-POSITION = slice(6, 9)
-ORIENTATION = slice(9, 13)
-LINEAR_VELOCITY = slice(13, 16)
-ANGULAR_VELOCITY = slice(16, 19)
-JOINTS = slice(19, 26)
-JOINT_VELOCITIES = slice(26, 33)
-JOINT_TORQUES = slice(33, 40)
-DESIRED_JOINTS = slice(40, 47)
-DESIRED_TORQUES = slice(47, 54)
-
-#: Fine occlusion groups, one per block of the layout.
-FINE_GROUPS: MappingProxyType[str, slice] = MappingProxyType(
-    {
-        'force_sensor': FORCE_SENSOR,
-        'position': POSITION,
-        'orientation': ORIENTATION,
-        'linear_velocity': LINEAR_VELOCITY,
-        'angular_velocity': ANGULAR_VELOCITY,
-        'joints': JOINTS,
-        'joint_velocities': JOINT_VELOCITIES,
-        'joint_torques': JOINT_TORQUES,
-        'desired_joints': DESIRED_JOINTS,
-        'desired_torques': DESIRED_TORQUES,
-    }
 )
 
 #: The paper's occlusion groups: FS force sensor, RP robot position, RQ robot joints,
