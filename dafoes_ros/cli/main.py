@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'train': ('dafoes_ros.cli.train', 'train a force model (FC, CNN, ViT, RCNN, RViT) on mixed datasets'),
     'evaluate': ('dafoes_ros.cli.evaluate', 'evaluate a checkpoint: RMSE, peak RMSE, rate, plots'),
     'replay': ('dafoes_ros.cli.replay', 'play a recorded bag through the live force estimator node'),
+    'bag': ('dafoes_ros.cli.bag', 'inspect and repair bags: info, repair IN --out OUT'),
 }
 
 

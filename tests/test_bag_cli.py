@@ -1,0 +1,81 @@
+"""``dafoes bag info`` and ``dafoes bag repair``: what they print, their exit status, and that
+the input is never touched and a failed repair leaves nothing."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+from bagcheck import rosbags_messages, topic_counts
+from recorderdata import SESSION, crashed_bag, write_session
+
+from dafoes_ros.cli.main import main
+from dafoes_ros.recording.bag_writer import BagOptions
+
+
+def _hashes(root: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.iterdir())}
+
+
+def _flip_middle(file: Path) -> None:
+    data = bytearray(file.read_bytes())
+    mid = len(data) // 2
+    data[mid : mid + 100] = bytes(b ^ 0xFF for b in data[mid : mid + 100])
+    file.write_bytes(bytes(data))
+
+
+def test_info_of_a_sound_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / 'good'
+    write_session(bag, BagOptions(compression='zstd'))
+    assert main(['bag', 'info', str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert 'storage:    mcap' in out and 'files:      good_0.mcap' in out
+    assert '/rig/state' in out and '200  dafoes_msgs/msg/RigState' in out
+    assert '29  sensor_msgs/msg/Image' in out and 'messages:   229' in out
+    assert 'time range: 2023-11-14T22:13:20.000+00:00' in out and '(0.995 s)' in out
+    assert f'material: {SESSION["material"]}' in out and 'damage:     none (chunk CRCs checked)' in out
+
+
+def test_info_of_a_damaged_bag_lists_the_damage(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / 'bad'
+    write_session(bag, BagOptions(), seconds=2.0, side=192)
+    _flip_middle(bag / 'bad_0.mcap')
+    (bag / 'metadata.yaml').unlink()
+    before = _hashes(bag)
+    assert main(['bag', 'info', str(bag)]) == 3
+    out = capsys.readouterr().out
+    assert '- no metadata.yaml' in out and 'corrupt chunk in bad_0.mcap at byte' in out
+    assert 'dafoes bag repair IN --out OUT' in out
+    assert _hashes(bag) == before
+
+
+def test_repair_writes_a_new_bag_and_never_touches_the_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag = tmp_path / 'killed'
+    written = crashed_bag(bag)
+    before = _hashes(bag)
+    out = tmp_path / 'fixed'
+    assert main(['bag', 'repair', str(bag), '--out', str(out), '--compression', 'lz4']) == 0
+    text = capsys.readouterr().out
+    assert 'no metadata.yaml' in text and f'wrote {out}: {len(written)} messages' in text
+    assert _hashes(bag) == before
+    assert sorted(p.name for p in out.iterdir()) == ['fixed_0.mcap', 'metadata.yaml']
+    assert topic_counts(rosbags_messages(out)) == {'/rig/state': 200, '/camera/color/image_raw': 29}
+    assert main(['bag', 'info', str(out)]) == 0
+
+
+def test_failed_repair_leaves_no_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / 'bad'
+    write_session(bag, BagOptions(), seconds=2.0, side=192)
+    _flip_middle(bag / 'bad_0.mcap')
+    before = _hashes(bag)
+    out = tmp_path / 'out'
+    assert main(['bag', 'repair', str(bag), '--out', str(out)]) == 1
+    assert 'corrupt chunk in bad_0.mcap' in capsys.readouterr().err and not out.exists()
+    assert main(['bag', 'repair', str(tmp_path / 'missing'), '--out', str(out)]) == 1
+    assert 'does not exist' in capsys.readouterr().err and not out.exists()
+    assert main(['bag', 'repair', str(bag), '--out', str(out), '--skip-corrupt']) == 0
+    assert 'left out 1 corrupt chunk(s)' in capsys.readouterr().out
+    assert _hashes(bag) == before and sorted(p.name for p in tmp_path.iterdir()) == ['bad', 'out']
