@@ -39,8 +39,8 @@ def test_every_encoding_round_trips(tmp_path: Path, encoder: str, encoding: str)
 
 
 def test_unknown_encoder_is_named() -> None:
-    with pytest.raises(FrameError, match=r"encoder must be one of .*'jpeg'"):
-        PngPool(encoder='jpeg')
+    with pytest.raises(FrameError, match=r"encoder must be one of .*'webp'"):
+        PngPool(encoder='webp')
 
 
 def test_unwritable_path_is_a_clear_error(tmp_path: Path) -> None:

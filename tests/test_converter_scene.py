@@ -128,8 +128,11 @@ def test_out_of_order_stamps_warn_or_fail_strict(tmp_path: Path) -> None:
     strict = ConvertConfig(progress=False, strict=True)
     with pytest.raises(ConversionError, match=r'out-of-order.*strict'):
         convert_bag(tmp_path / 'bag', tmp_path / 'strict', strict)
-    assert not (tmp_path / 'strict' / 'bag').exists()
-    assert list((tmp_path / 'strict').iterdir()) == []  # no partial scene left behind
+    assert not (tmp_path / 'strict').exists()  # no partial scene, no empty folder left behind
+    (tmp_path / 'given').mkdir()
+    with pytest.raises(ConversionError, match=r'out-of-order.*strict'):
+        convert_bag(tmp_path / 'bag', tmp_path / 'given', strict)
+    assert list((tmp_path / 'given').iterdir()) == []  # a folder the user gave stays
 
 
 def test_out_of_order_frames_are_renumbered_by_stamp(tmp_path: Path) -> None:
