@@ -36,16 +36,18 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from dafoes_ros.errors import BagError
-from dafoes_ros.recording.mcap_scan import MAGIC
+from dafoes_ros.recording.mcap_scan import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_SCHEMA,
+)
 
-OP_SCHEMA = 0x03
-OP_CHANNEL = 0x04
-OP_MESSAGE = 0x05
-OP_CHUNK = 0x06
-OP_MESSAGE_INDEX = 0x07
-OP_FOOTER = 0x02
-OP_METADATA = 0x0C
-OP_DATA_END = 0x0F
 _HEAD = struct.Struct('<BQ')
 _FOOTER_RECORD = _HEAD.size + 20
 

@@ -3,8 +3,10 @@
 An MCAP file is a magic, then records ``opcode (1 byte) | length (uint64 LE) | body``.
 A recording killed before closing has no summary and no footer, and its last record may be
 cut short. :func:`iter_mcap` walks the data section record by record, descends into every
-complete chunk and stops cleanly at the first record that is not whole on disk, so what a
-killed recorder had handed to the OS is recovered, and nothing after it is guessed.
+complete chunk (checking its CRC) and stops cleanly at the first record that is not whole on
+disk, so what a killed recorder had handed to the OS is seen, and nothing after it is
+guessed. The reader's index (:mod:`.mcap_index`) works the same way; this module is the
+small, dependency-free view used by tests and tools.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ OP_SCHEMA = 0x03
 OP_CHANNEL = 0x04
 OP_MESSAGE = 0x05
 OP_CHUNK = 0x06
+OP_MESSAGE_INDEX = 0x07
 OP_METADATA = 0x0C
 OP_DATA_END = 0x0F
 
@@ -138,6 +141,10 @@ def _decompress(data: bytes, compression: str, where: str) -> bytes:
         from backports import zstd  # rosbags' own dependency on Python < 3.14
 
         return zstd.decompress(data)
+    if compression == 'lz4':
+        import lz4.frame  # the mcap library's own dependency
+
+        return bytes(lz4.frame.decompress(data))
     raise BagError(f'{where}: unsupported chunk compression {compression!r}')
 
 
