@@ -292,14 +292,14 @@ class BagReader:
             self.warnings.append(f'skipped {chunk.describe()}')
             log.warning('skipped %s', chunk.describe())
 
-    def _mcap_messages(self, conns: Sequence[Connection]) -> Iterator[tuple[Connection, int, bytes]]:
+    def _mcap_messages(self, conns: Sequence[Connection]) -> Iterator[tuple[Connection, int, memoryview]]:
         wanted = {id(c) for c in conns}
         plan: list[tuple[int, int, int, ChunkRef]] = []
         for number, entry in enumerate(self._mcap):
             if any(id(c) in wanted for c in entry.connections.values()):
                 plan += [(ref.start_ns, number, ref.offset, ref) for ref in entry.index.chunks]
         plan.sort(key=lambda p: p[:3])
-        heap: list[tuple[int, int, Connection, bytes]] = []
+        heap: list[tuple[int, int, Connection, memoryview]] = []
         seq = 0
         with ExitStack() as stack:
             handles = [stack.enter_context(e.index.path.open('rb')) for e in self._mcap]
@@ -314,10 +314,10 @@ class BagReader:
                     except ChunkError as exc:
                         self._corrupt_chunk(entry.index.path, ref, str(exc))
                         continue
-                    for msg in records:
-                        conn = entry.connections.get(msg.channel_id)
+                    for channel, log_time, data in records:
+                        conn = entry.connections.get(channel)
                         if conn is not None and id(conn) in wanted:
-                            heapq.heappush(heap, (msg.log_time, seq, conn, msg.data))
+                            heapq.heappush(heap, (log_time, seq, conn, data))
                             seq += 1
                 if heap:
                     t_ns, _, conn, data = heapq.heappop(heap)

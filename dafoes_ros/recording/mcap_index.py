@@ -20,6 +20,8 @@ from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO
 
+import lz4.frame
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.records import (
     Channel,
@@ -311,8 +313,10 @@ class McapIndex:
         return ref
 
     # -- reading ------------------------------------------------------------------------
-    def load_chunk(self, bio: BinaryIO, ref: ChunkRef) -> list[Message]:
-        """The messages of chunk ``ref``, in record order, after checking its CRC and size.
+    def load_chunk(self, bio: BinaryIO, ref: ChunkRef) -> list[tuple[int, int, memoryview]]:
+        """``(channel id, log time, data)`` of the messages of chunk ``ref``, in record order.
+
+        The chunk's CRC (when it has one), sizes and record lengths are checked first.
 
         Raises:
             ChunkError: The chunk is corrupt (the reason says how).
@@ -321,21 +325,32 @@ class McapIndex:
         if ref.offset in self.bad:
             raise ChunkError(self.bad[ref.offset])
         bio.seek(ref.offset)
-        raw = bio.read(ref.length)
+        raw = memoryview(bio.read(ref.length))
         if len(raw) < ref.length:
             raise ChunkError('the file ends inside the chunk')
         opcode, length = _HEAD.unpack_from(raw)
         if opcode != OP_CHUNK or length != ref.length - _HEAD.size:
             raise ChunkError(f'no chunk record at this offset (opcode {opcode:#04x}, length {length})')
-        try:
-            chunk = Chunk.read(ReadDataStream(BytesIO(raw[_HEAD.size :])))
-        except Exception as exc:  # the mcap parser raises plain errors
-            raise ChunkError(f'chunk record cannot be parsed: {exc}') from None
-        if (chunk.message_start_time, chunk.message_end_time) != (ref.start_ns, ref.end_ns):
+        start, end, size, crc, name_len = _CHUNK_HEAD.unpack_from(raw, _HEAD.size)
+        if (start, end) != (ref.start_ns, ref.end_ns):
             raise ChunkError('chunk time range differs from its index')
-        if chunk.uncompressed_crc == 0:
+        pos = _HEAD.size + _CHUNK_HEAD.size
+        compression = bytes(raw[pos : pos + name_len]).decode('utf-8', errors='replace')
+        pos += name_len
+        if pos + 8 > len(raw):
+            raise ChunkError('chunk header runs past the record')
+        (stored,) = _U64.unpack_from(raw, pos)
+        pos += 8
+        if pos + stored != len(raw):
+            raise ChunkError(f'chunk says it holds {stored} bytes, its record holds {len(raw) - pos}')
+        data = _decompress(raw[pos:], compression, size)
+        if len(data) != size:
+            raise ChunkError(f'chunk holds {len(data)} bytes, its header says {size}')
+        if crc == 0:
             self.unchecked_chunks += 1
-        return [r for r in _records(chunk) if isinstance(r, Message)]
+        elif zlib.crc32(data) != crc:
+            raise ChunkError(f'CRC mismatch (stored {crc:#010x}, computed {zlib.crc32(data):#010x})')
+        return _messages(data)
 
     def unchecked_note(self) -> str | None:
         """A sentence when chunks had no CRC (written before CRCs or by a writer without them)."""
@@ -345,6 +360,45 @@ class McapIndex:
             f'{self.path.name}: {self.unchecked_chunks} chunk(s) carry no CRC (written without CRCs); '
             'corruption in them cannot be detected'
         )
+
+
+_CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, compression length
+_U64 = struct.Struct('<Q')
+_MESSAGE = struct.Struct('<HIQQ')  # channel, sequence, log time, publish time
+
+
+def _decompress(data: memoryview, compression: str, size: int) -> memoryview:
+    try:
+        if compression == '':
+            return data
+        if compression == 'zstd':
+            return memoryview(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+        if compression == 'lz4':
+            return memoryview(lz4.frame.decompress(data))
+    except Exception as exc:  # each codec raises its own error type
+        raise ChunkError(f'{compression} data cannot be decompressed: {exc}') from None
+    raise ChunkError(f'unsupported chunk compression {compression!r}')
+
+
+def _messages(data: memoryview) -> list[tuple[int, int, memoryview]]:
+    """The message records of decompressed chunk ``data`` (other records are skipped)."""
+    out = []
+    pos, total = 0, len(data)
+    unpack_head, unpack_message = _HEAD.unpack_from, _MESSAGE.unpack_from
+    while pos < total:
+        if pos + _HEAD.size > total:
+            raise ChunkError(f'record head cut short at byte {pos} of the chunk')
+        opcode, length = unpack_head(data, pos)
+        pos += _HEAD.size
+        if pos + length > total:
+            raise ChunkError(f'record at byte {pos - _HEAD.size} of the chunk runs past its end')
+        if opcode == OP_MESSAGE:
+            if length < _MESSAGE.size:
+                raise ChunkError(f'message record at byte {pos - _HEAD.size} of the chunk is too short')
+            channel, _, log_time, _ = unpack_message(data, pos)
+            out.append((channel, log_time, data[pos + _MESSAGE.size : pos + length]))
+        pos += length
+    return out
 
 
 def _records(chunk: Chunk) -> list[object]:
