@@ -57,15 +57,16 @@ def test_a_format_without_its_source_is_refused(argv: list[str], capsys: pytest.
 
 def test_split_options_override_the_config(tmp_path: Path) -> None:
     config = tmp_path / 'exp.yaml'
-    config.write_text(yaml.safe_dump({'data': {'sources': [{'path': 'a'}], 'split': 'random', 'augment': False,
-                                               'held_out_clips': ['x'], 'occlude': ['RP']}}))
+    data = {'sources': [{'path': 'a'}], 'split': 'random', 'augment': False, 'held_out_clips': ['x'],
+            'occlude': ['RP']}
+    config.write_text(yaml.safe_dump({'data': data}))
     args = _train_args('--config', str(config), '--split', 'stiffness', '--held-out', 'a/c1', 'c2',
                        '--occlude', 'FS', 'RQ', '--augment')
     data = load_experiment(args.config, train.overrides_from_args(args)).data
     assert (data.split, data.held_out_clips, data.occlude, data.augment) == (
         'stiffness', ('a/c1', 'c2'), ('FS', 'RQ'), True)
     cleared = load_experiment(config, train.overrides_from_args(_train_args('--occlude', '--no-augment')))
-    assert cleared.data.occlude == () and cleared.data.augment is False and cleared.data.held_out_clips == ('x',)
+    assert (cleared.data.occlude, cleared.data.augment, cleared.data.held_out_clips) == ((), False, ('x',))
     kept = load_experiment(config, train.overrides_from_args(_train_args())).data
     assert (kept.split, kept.occlude) == ('random', ('RP',))
 

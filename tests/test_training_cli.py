@@ -12,6 +12,7 @@ import yaml
 from dafoes_ros.cli.main import main
 from dafoes_ros.learning.data.synthetic import SyntheticCamera, write_dafoes_scene, write_dvrk_clip
 from dafoes_ros.learning.models import FORMAT_VERSION, load_checkpoint
+from dafoes_ros.learning.training.logs import TrainingLog
 
 TINY_RVIT = {'name': 'rvit', 'vit_patch_size': 8, 'vit_dim': 32, 'vit_depth': 1, 'vit_heads': 2,
              'vit_mlp_dim': 64, 'feature_dim': 64}
@@ -140,8 +141,9 @@ def test_train_refuses_an_earlier_run_unless_resume_or_overwrite(
 def test_evaluate_on_one_clip_suggests_split_all(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     write_dafoes_scene(tmp_path / 'data:2024' / 'E_S_C_0', 14, metadata={'material': 'E', 'structure': 'S'})
     source = str(tmp_path / 'data:2024')  # a path with a colon, given with --format
-    assert main(['train', '--source', source, '--format', 'dafoes', '--model', 'fc', '--epochs', '1',
-                 '--batch-size', '4', '--workers', '0', '--device', 'cpu', '--out', str(tmp_path / 'run')]) == 0
+    fast = ['--model', 'fc', '--epochs', '1', '--batch-size', '4', '--workers', '0', '--device', 'cpu']
+    run = str(tmp_path / 'run')
+    assert main(['train', '--source', source, '--format', 'dafoes', *fast, '--out', run]) == 0
     evaluate = ['evaluate', str(tmp_path / 'run' / 'best.pt'), '--source', source, '--format', 'dafoes',
                 '--out', str(tmp_path / 'eval'), '--rate-passes', '0', '--passes', '1', '--device', 'cpu']
     assert main(evaluate) == 1
@@ -149,3 +151,16 @@ def test_evaluate_on_one_clip_suggests_split_all(tmp_path: Path, capsys: pytest.
     assert 'the test split holds no samples' in err and 'Give --split all' in err and 'train 1' in err
     assert main([*evaluate, '--split', 'all', '--no-plots']) == 0
     assert json.loads((tmp_path / 'eval' / 'summary.json').read_text())['overall']['clips'] == 1
+
+
+def test_metrics_csv_keeps_the_epochs_up_to_the_checkpoint(tmp_path: Path) -> None:
+    (tmp_path / 'metrics.csv').write_text('epoch,train_mse\n1,0.5\n2,0.4\n3,0.3\n')
+    log = TrainingLog(tmp_path, after_epoch=2)
+    log.epoch({'epoch': 3, 'train_mse': 0.25})
+    log.close()
+    rows = (tmp_path / 'metrics.csv').read_text().splitlines()
+    assert rows == ['epoch,train_mse', '1,0.5', '2,0.4', '3,0.25']
+    log = TrainingLog(tmp_path)  # a fresh run: the earlier rows go, the header follows the new metrics
+    log.epoch({'epoch': 1, 'train_mse': 0.9, 'val_mse': 1.0})
+    log.close()
+    assert (tmp_path / 'metrics.csv').read_text().splitlines() == ['epoch,train_mse,val_mse', '1,0.9,1.0']

@@ -27,13 +27,16 @@ class TrainingLog:
         if self.csv_path.is_file():
             with self.csv_path.open(newline='') as f:
                 rows = list(csv.reader(f))
-            if rows:
-                self._fields = rows[0]
-                col = self._fields.index('epoch') if 'epoch' in self._fields else len(self._fields)
-                kept = [r for r in rows[1:] if len(r) > col and _epoch(r[col]) <= after_epoch]
+            fields = rows[0] if rows else []
+            col = fields.index('epoch') if 'epoch' in fields else len(fields)
+            kept = [r for r in rows[1:] if len(r) > col and _epoch(r[col]) <= after_epoch]
+            if not kept:
+                self.csv_path.unlink()  # a header of its own for the new run's metrics
+            else:
+                self._fields = fields
                 if len(kept) != len(rows) - 1:
                     with self.csv_path.open('w', newline='') as f:
-                        csv.writer(f).writerows([self._fields, *kept])
+                        csv.writer(f).writerows([fields, *kept])
 
     def scalar(self, tag: str, value: float, step: int) -> None:
         """One TensorBoard scalar."""
