@@ -18,7 +18,9 @@ def test_demo_runs_the_whole_loop(tmp_path: Path, capsys: pytest.CaptureFixture[
     argv = ['demo', '--out', str(tmp_path / 'out'), '--scene', str(scene), '--clips', '2', '--duration', '3',
             '--epochs', '1']  # fmt: skip
     assert main(argv) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
+    assert '%|' not in captured.err and '\r' not in captured.err  # no bars: stderr is no terminal
     assert '1/3 simulated 2 x 3 s clips' in text and '3/3 evaluated' in text
     out = tmp_path / 'out'
     scenes = sorted(p.name for p in (out / 'sim' / 'scenes').iterdir())
