@@ -12,7 +12,7 @@ import yaml
 
 from dafoes_ros import progress
 from dafoes_ros.cli import train
-from dafoes_ros.cli.main import COMMANDS, HelpFormatter, _usage, build_parser, main
+from dafoes_ros.cli.main import COMMANDS, HelpFormatter, _usage, build_parser, has_default, main
 from dafoes_ros.cli.options import sources_from_args
 from dafoes_ros.learning.data import AugmentConfig, DataConfig, ReaderOptions, SourceConfig, VisualConfig
 from dafoes_ros.learning.models import ModelConfig
@@ -98,15 +98,18 @@ def test_print_config_is_the_schema_with_every_default(capsys: pytest.CaptureFix
 
 
 def test_every_help_shows_its_defaults() -> None:
+    checked = 0
     for command in COMMANDS:
         parser = build_parser(command)
         formatter = HelpFormatter(parser.prog)
         for action in parser._actions:
-            if action.default in (None, False, argparse.SUPPRESS, [], ()) or action.help == argparse.SUPPRESS:
+            if not has_default(action) or action.help == argparse.SUPPRESS:
                 continue
             text = formatter._get_help_string(action) or ''
             assert 'default' in text, (command, action.option_strings, action.default)
+            checked += action.default == 0
         assert '--no-progress' in parser.format_help(), command
+    assert checked  # zero defaults (evaluate --workers 0) are shown too
 
 
 def test_the_usage_says_what_demo_does(capsys: pytest.CaptureFixture[str]) -> None:

@@ -30,12 +30,19 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def has_default(action: argparse.Action) -> bool:
+    """Whether ``action`` has a default worth showing (not None, False, an empty list or suppressed)."""
+    default = action.default
+    return not (default is None or default is False or default is argparse.SUPPRESS
+                or (isinstance(default, list | tuple) and not default))
+
+
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows each option's default, unless the help already names it or there is none to show."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ''
-        if 'default' in text or action.default in (None, False, argparse.SUPPRESS, [], ()):
+        if 'default' in text or not has_default(action):
             return text
         return super()._get_help_string(action)
 
