@@ -6,7 +6,8 @@ at 256 x 256 with their states and forces, and run through a DataLoader with 2 w
 * this project's pipeline: frames decoded once into the memory-mapped cache (its build time is
   printed apart), then generalize, kinematic-aware augmentation with IK, task-independent
   augmentation and batching in the workers; uint8 image batches (through reused shared slots)
-  are normalized to float in the main process, where the training device would do it;
+  are normalized to float in the main process as they leave the slots (``make_loader``'s
+  ``normalize``, the CPU-training path; on a GPU the device would do it);
 * the reference style: every sample decodes its 5 PNGs and applies PIL operations (centre crop,
   resize, rotation, flip, colour jitter) every time, as the public reference code does.
 
@@ -35,10 +36,8 @@ from dafoes_ros.learning.data import (
     DataConfig,
     ForceDataset,
     SourceConfig,
-    VisualConfig,
     build_datasets,
     make_loader,
-    normalize_images,
 )
 from dafoes_ros.learning.data.synthetic import SyntheticCamera, write_dafoes_scene
 from dafoes_ros.learning.data.visual import IMAGENET_MEAN, IMAGENET_STD
@@ -100,16 +99,13 @@ def _cpu_s() -> float:
     return total
 
 
-def _rate(loader: DataLoader, batches: int, normalize: VisualConfig | None = None,
-          tags: list[str] | None = None) -> Rate:
+def _rate(loader: DataLoader, batches: int, tags: list[str] | None = None) -> Rate:
     it = iter(loader)
     next(it)  # worker start-up is not pipeline throughput
     start, cpu = time.perf_counter(), _cpu_s()
     n = 0
     for _ in range(batches):
         batch = next(it)
-        if normalize is not None:
-            batch['image'] = normalize_images(batch['image'], normalize)
         n += len(batch['force'])
         if tags is not None and 'meta' in batch:
             tags += batch['meta']['augmented']
@@ -144,10 +140,11 @@ def main() -> None:
         tags: list[str] = []
 
         def ours_rate(dataset: ForceDataset, tags: list[str] | None = None) -> Rate:
-            loader = make_loader(dataset, batch_size=args.batch_size, num_workers=args.workers,
-                                 sampler=dataset.sampler(num_samples=draws), drop_last=True)
             normalize = config.visual if dataset.uint8_images and dataset.with_images else None
-            return _rate(loader, args.batches, normalize, tags)
+            loader = make_loader(dataset, batch_size=args.batch_size, num_workers=args.workers,
+                                 sampler=dataset.sampler(num_samples=draws), drop_last=True,
+                                 normalize=normalize)
+            return _rate(loader, args.batches, tags=tags)
 
         ours = ours_rate(train, tags=tags)
         geometric = sum(t not in ('', 'ik_failed') for t in tags)

@@ -56,7 +56,8 @@ class ForceDataset(Dataset):
 
     ``image`` is absent when built without frames (state-only models). By default it is the
     uint8 frame (after augmentation): loaders move 4x fewer bytes, and whole batches are
-    normalized afterwards on the training device (:func:`normalize_images` with ``visual``).
+    normalized afterwards on the training device (:func:`normalize_images` with ``visual``),
+    or on the CPU as they leave the loader (``make_loader(..., normalize=visual)``).
     With ``uint8_images=False`` it is float32, already normalized. ``state`` and
     ``force`` are normalized with ``stats``; ``force`` is the label at the window's last frame;
     ``meta`` holds source, clip, frame (the last frame's number) and ``augmented`` (the

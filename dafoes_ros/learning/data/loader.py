@@ -7,6 +7,13 @@ small pool of shared slots: a worker stacks the images into a free slot and send
 the main process copies the batch out (into memory it reuses) and frees the slot at once, so
 no slot is ever seen by user code. With no free slot (or no workers, or pinned memory) the
 batch is collated as usual.
+
+The main process's copies go into output tensors it reuses (:class:`ReusedBuffers`): a
+fresh tensor of a batch's size is faulted in page by page, which costs more than the copy.
+A buffer is reused only when torch reports that nothing outside the loader holds its memory
+(no batch, view or NumPy array of it is alive), so a batch the caller keeps is never
+overwritten. With ``normalize`` (CPU training, or checks) the slot is normalized straight into
+a float32 output, the uint8 copy skipped.
 """
 
 from __future__ import annotations
@@ -17,8 +24,53 @@ from dataclasses import dataclass
 from typing import Any
 
 import cv2
+import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler, default_collate, get_worker_info
+
+from dafoes_ros.learning.data.visual import VisualConfig, normalize_images
+
+#: torch's count of the users of a storage (private API; without it buffers are not reused).
+_USE_COUNT: Callable[[int], int] | None = getattr(torch._C, '_storage_Use_Count', None)
+
+
+def _users(buffer: torch.Tensor) -> int:
+    assert _USE_COUNT is not None
+    return _USE_COUNT(buffer.untyped_storage()._cdata)
+
+
+class ReusedBuffers:
+    """Output tensors of the main process, each reused once nothing outside holds its memory.
+
+    Up to ``keep`` buffers are kept; ``get`` returns a view of an idle one large enough (its
+    storage used by this object alone), else a new tensor.
+    """
+
+    def __init__(self, keep: int = 4) -> None:
+        self.keep = keep
+        self._buffers: list[tuple[torch.Tensor, int]] = []
+
+    def get(self, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+        n = int(np.prod(shape))
+        for buffer, idle in self._buffers:
+            if buffer.dtype == dtype and buffer.numel() >= n and _users(buffer) == idle:
+                return buffer[:n].view(shape)
+        buffer = torch.empty(n, dtype=dtype)
+        if _USE_COUNT is not None and len(self._buffers) < self.keep:
+            self._buffers.append((buffer, _users(buffer)))
+        return buffer.view(shape)
+
+
+def normalize_into(images: torch.Tensor, config: VisualConfig, out: torch.Tensor) -> torch.Tensor:
+    """:func:`~.visual.normalize_images` of CPU uint8 ``images`` written into float32 ``out``."""
+    scale = [1.0 / (255.0 * s) for s in config.std]
+    offset = [-m / s for m, s in zip(config.mean, config.std, strict=True)]
+    planes = images.numpy().reshape(-1, images.shape[-2] * images.shape[-1])
+    target = out.numpy().reshape(planes.shape)
+    for i, plane in enumerate(planes):
+        c = i % 3
+        cv2.addWeighted(plane, scale[c], plane, 0.0, offset[c], dst=target[i], dtype=cv2.CV_32F)
+    return out
 
 
 @dataclass(frozen=True)
@@ -47,15 +99,21 @@ class SlotPool:
             self.free[slot] = False
             return slot
 
-    def take(self, where: PooledImages) -> torch.Tensor:
-        """The images of ``where`` copied out of their slot, which is freed."""
-        n = 1
-        for d in where.shape:
-            n *= d
-        images = self.buffers[where.slot, :n].view(where.shape).clone()
+    def take(self, where: PooledImages, out: ReusedBuffers | None = None,
+             normalize: VisualConfig | None = None) -> torch.Tensor:
+        """The images of ``where`` copied out of their slot (normalized with ``normalize``),
+        into a buffer of ``out`` when given; the slot is freed."""
+        n = int(np.prod(where.shape))
+        images = self.buffers[where.slot, :n].view(where.shape)
+        dtype = torch.uint8 if normalize is None else torch.float32
+        target = out.get(where.shape, dtype) if out is not None else torch.empty(where.shape, dtype=dtype)
+        if normalize is None:
+            target.copy_(images)
+        else:
+            normalize_into(images, normalize, target)
         with self.lock:
             self.free[where.slot] = True
-        return images
+        return target
 
 
 class PooledCollate:
@@ -81,32 +139,57 @@ class PooledCollate:
 
 
 class PooledLoader(DataLoader):
-    """A DataLoader whose workers hand uint8 image batches over through a :class:`SlotPool`."""
+    """A DataLoader whose workers hand uint8 image batches over through a :class:`SlotPool`.
 
-    def __init__(self, dataset: Dataset, *, image_bytes: int, **kwargs: Any) -> None:
+    With ``normalize`` the images arrive float32, normalized in the main process.
+    """
+
+    def __init__(self, dataset: Dataset, *, image_bytes: int, normalize: VisualConfig | None = None,
+                 **kwargs: Any) -> None:
         self._collate = PooledCollate()
         super().__init__(dataset, collate_fn=self._collate, **kwargs)
         self._slots = (self.prefetch_factor or 2) * self.num_workers + 2
         self._image_bytes = image_bytes
+        self._normalize = normalize
+        self._out = ReusedBuffers()
 
     def __iter__(self) -> Iterator[Any]:  # type: ignore[override]
         pool = SlotPool(self._slots, self._image_bytes)  # before the workers start: they inherit it
         self._collate.pool = pool
         batches = super().__iter__()
         self._collate.pool = None
-        return _unpooled(batches, pool)
+        return _unpooled(batches, pool, self._out, self._normalize)
 
 
-def _unpooled(batches: Iterator[Any], pool: SlotPool) -> Iterator[Any]:
+def _unpooled(batches: Iterator[Any], pool: SlotPool, out: ReusedBuffers,
+              normalize: VisualConfig | None) -> Iterator[Any]:
     for batch in batches:
         if isinstance(batch, dict) and isinstance(batch.get('image'), PooledImages):
-            batch['image'] = pool.take(batch['image'])
+            batch['image'] = pool.take(batch['image'], out, normalize)
+        elif normalize is not None:
+            _normalize_batch(batch, normalize)
         yield batch
+
+
+def _normalize_batch(batch: Any, normalize: VisualConfig) -> Any:
+    if isinstance(batch, dict) and isinstance(batch.get('image'), torch.Tensor) \
+            and batch['image'].dtype == torch.uint8:
+        batch['image'] = normalize_images(batch['image'], normalize)
+    return batch
+
+
+class _NormalizingCollate:
+    def __init__(self, normalize: VisualConfig) -> None:
+        self.normalize = normalize
+
+    def __call__(self, samples: list[Any]) -> Any:
+        return _normalize_batch(default_collate(samples), self.normalize)
 
 
 def make_loader(dataset: Dataset, *, batch_size: int, num_workers: int = 2, sampler: Sampler | None = None,
                 shuffle: bool = False, drop_last: bool = False, pin_memory: bool = False,
-                worker_init_fn: Callable[[int], None] | None = None) -> DataLoader:
+                worker_init_fn: Callable[[int], None] | None = None,
+                normalize: VisualConfig | None = None) -> DataLoader:
     """A DataLoader suited to :class:`~.dataset.ForceDataset` (any map-style dataset works).
 
     With workers, OpenCV is made single-threaded in this process *before* the workers fork
@@ -114,18 +197,24 @@ def make_loader(dataset: Dataset, *, batch_size: int, num_workers: int = 2, samp
     OpenCV's thread pool). Workers are not persistent, so ``set_epoch`` reaches them at the
     start of every epoch. uint8 image batches of a ForceDataset go through reused shared
     slots (:class:`PooledLoader`) unless memory is pinned (CUDA training).
+
+    Args:
+        normalize: Deliver float32 images normalized with this pipeline (uint8 batches are
+            normalized as they leave the shared slot: the way to train on the CPU). Leave it
+            None on a GPU: move the uint8 batch and normalize there (4x fewer bytes).
     """
     kwargs: dict[str, Any] = dict(batch_size=batch_size, num_workers=num_workers, sampler=sampler,
                                   shuffle=shuffle and sampler is None, drop_last=drop_last,
                                   pin_memory=pin_memory,
                                   persistent_workers=False, worker_init_fn=worker_init_fn)
+    plain = {} if normalize is None else {'collate_fn': _NormalizingCollate(normalize)}
     if num_workers == 0:
-        return DataLoader(dataset, **kwargs)
+        return DataLoader(dataset, **kwargs, **plain)
     cv2.setNumThreads(1)
     image_shape = getattr(dataset, 'image_shape', None)
     if pin_memory or image_shape is None:
-        return DataLoader(dataset, **kwargs)
+        return DataLoader(dataset, **kwargs, **plain)
     per_sample = 1
     for d in image_shape:
         per_sample *= d
-    return PooledLoader(dataset, image_bytes=batch_size * per_sample, **kwargs)
+    return PooledLoader(dataset, image_bytes=batch_size * per_sample, normalize=normalize, **kwargs)
