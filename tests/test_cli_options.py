@@ -102,7 +102,11 @@ def test_every_help_shows_its_defaults() -> None:
     for command in COMMANDS:
         parser = build_parser(command)
         formatter = HelpFormatter(parser.prog)
-        for action in parser._actions:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        for sub in (p for a in subs for p in a.choices.values()):
+            assert sub.formatter_class is HelpFormatter, (command, sub.prog)
+        actions = [*parser._actions, *(x for a in subs for p in a.choices.values() for x in p._actions)]
+        for action in actions:
             if not has_default(action) or action.help == argparse.SUPPRESS:
                 continue
             text = formatter._get_help_string(action) or ''
