@@ -20,7 +20,7 @@ from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO
 
-import lz4.frame
+import lz4.frame  # type: ignore[import-untyped]
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.records import (
@@ -28,6 +28,7 @@ from mcap.records import (
     Chunk,
     ChunkIndex,
     Footer,
+    McapRecord,
     Message,
     MessageIndex,
     Metadata,
@@ -401,7 +402,7 @@ def _messages(data: memoryview) -> list[tuple[int, int, memoryview]]:
     return out
 
 
-def _records(chunk: Chunk) -> list[object]:
+def _records(chunk: Chunk) -> list[McapRecord]:
     """The records of ``chunk``, decompressed and checked (CRC when it has one, size always)."""
     try:
         records = breakup_chunk(chunk, validate_crc=True)

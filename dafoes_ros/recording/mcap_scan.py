@@ -142,7 +142,7 @@ def _decompress(data: bytes, compression: str, where: str) -> bytes:
 
         return zstd.decompress(data)
     if compression == 'lz4':
-        import lz4.frame  # the mcap library's own dependency
+        import lz4.frame  # type: ignore[import-untyped]  # the mcap library's own dependency
 
         return bytes(lz4.frame.decompress(data))
     raise BagError(f'{where}: unsupported chunk compression {compression!r}')

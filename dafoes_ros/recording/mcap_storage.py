@@ -105,7 +105,8 @@ class McapFileWriter:
 
     def write(self, connection: Connection, timestamp_ns: int, data: bytes | memoryview) -> bool:
         """Append one message to the chunk in progress; return whether a full chunk was written."""
-        self._writer.add_message(self._channels[connection.id], timestamp_ns, data, timestamp_ns)
+        channel = self._channels[connection.id]
+        self._writer.add_message(channel, timestamp_ns, data, timestamp_ns)  # type: ignore[arg-type]  # any buffer
         self._pending += _MESSAGE_OVERHEAD + len(data)
         if self._pending > CHUNK_SIZE:
             self.flush()
