@@ -237,3 +237,23 @@ def test_the_command_takes_a_mapping_and_a_failed_run_leaves_no_folder(tmp_path:
     assert not out.exists()
     assert main(['bag2dataset', str(bag), '--out', str(out), '--no-progress', '--mapping', dvrk]) == 0
     assert (out / 'psm' / 'labels_0.txt').is_file()
+
+
+def test_a_corrupt_chunk_fails_the_conversion_or_is_skipped_and_reported(tmp_path: Path) -> None:
+    from bagfactory import session, write_bag
+
+    from dafoes_ros.recording.bag_reader import CorruptBagError
+
+    bag = write_bag(tmp_path / 'bag', session(2.0, width=320, height=240))  # several 1 MB chunks
+    [mcap] = sorted(bag.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 100] = bytes(b ^ 0xFF for b in data[middle:middle + 100])
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(CorruptBagError, match=rf'{mcap.name}.*'):
+        convert_bag(bag, tmp_path / 'out', ConvertConfig(progress=False))
+    assert not (tmp_path / 'out').exists()
+    result = convert_bag(bag, tmp_path / 'out', ConvertConfig(progress=False, skip_corrupt=True))
+    [chunk] = result.report['corrupt_chunks']
+    assert mcap.name in chunk and any('skipped' in w for w in result.warnings)
+    assert result.report['frames']['written'] > 0

@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='zlib level 0-9 of the opencv encoder')
     parser.add_argument('--workers', type=int, default=0, help='PNG writer threads (0: one per CPU)')
     parser.add_argument('--strict', action='store_true', help='fail on out-of-order or zero header stamps')
+    parser.add_argument('--skip-corrupt', action='store_true',
+                        help='convert around chunks that fail their CRC (counted and reported) '
+                             'instead of failing')
     parser.add_argument('--overwrite', action='store_true', help='replace existing scene folders')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
@@ -72,6 +75,7 @@ def config_from_args(args: argparse.Namespace) -> ConvertConfig:
         frame_tolerance_ms=args.frame_tolerance_ms,
         force_tolerance_ms=args.force_tolerance_ms,
         strict=args.strict,
+        skip_corrupt=args.skip_corrupt,
         png_encoder=args.png_encoder,
         png_level=args.png_level,
         workers=args.workers,

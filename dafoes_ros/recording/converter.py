@@ -99,6 +99,8 @@ class ConvertConfig:
     workers: int = 0
     overwrite: bool = False
     progress: bool = True
+    #: Convert around chunks that fail their CRC (counted and reported) instead of failing.
+    skip_corrupt: bool = False
     #: Which topics and fields fill the state, label and frames (None: the rig's own topics,
     #: the ``*_topic`` fields above; see :mod:`dafoes_ros.recording.mapping`).
     mapping: TopicMapping | None = None
@@ -219,7 +221,7 @@ def convert_bag(bag: Path, out_dir: Path, config: ConvertConfig | None = None) -
     """
     cfg = config or ConvertConfig()
     m = cfg.topic_mapping()
-    with BagReader(Path(bag)) as reader:
+    with BagReader(Path(bag), skip_corrupt=cfg.skip_corrupt) as reader:
         available = {name: t.msgtype for name, t in reader.topics.items()}
         for topic in m.topics():  # a type the bag cannot decode is named first
             if topic in available:
@@ -366,6 +368,8 @@ def _convert(
     report['camera_extrinsics'] = extrinsics
     report['read_from'] = str(reader.path)
     report['reindexed'] = reader.reindexed
+    report['corrupt_chunks'] = [c.describe() for c in reader.corrupt]
+    report['warnings'] += [w for w in reader.warnings if w not in report['warnings']]
     report['mapping'] = {'source': m.source, 'layout': m.layout, 'clock': m.clock,
                          'force': {'topic': m.force_topic, 'frame': m.force_frame,
                                    'sign': list(m.force_sign)},
