@@ -133,9 +133,45 @@ class PooledCollate:
         if slot is None:
             return default_collate(samples)
         torch.stack(images, out=pool.buffers[slot, :n].view(shape))
-        batch = default_collate([{k: v for k, v in s.items() if k != 'image'} for s in samples])
+        batch = _collate_inline([{k: v for k, v in s.items() if k != 'image'} for s in samples])
         batch['image'] = PooledImages(slot, shape)
         return batch
+
+
+@dataclass(frozen=True)
+class InlineArray:
+    """A small batch tensor sent as plain pickled bytes: through shared memory each tensor would
+    cost a shared-memory file, a descriptor hand-over and a mapping per batch, more than its copy."""
+
+    array: np.ndarray
+
+
+def _collate_inline(samples: list[dict[str, Any]]) -> dict[str, Any]:
+    """``default_collate`` of dict samples with every tensor as an :class:`InlineArray`."""
+    out: dict[str, Any] = {}
+    for key in samples[0]:
+        values = [s[key] for s in samples]
+        if isinstance(values[0], torch.Tensor):
+            out[key] = InlineArray(np.stack([v.numpy() for v in values]))
+        else:
+            out[key] = _inline(default_collate(values))
+    return out
+
+
+def _inline(value: Any) -> Any:
+    if isinstance(value, torch.Tensor):
+        return InlineArray(value.numpy())
+    if isinstance(value, dict):
+        return {k: _inline(v) for k, v in value.items()}
+    return value
+
+
+def _restore(value: Any) -> Any:
+    if isinstance(value, InlineArray):
+        return torch.from_numpy(value.array)
+    if isinstance(value, dict):
+        return {k: _restore(v) for k, v in value.items()}
+    return value
 
 
 class PooledLoader(DataLoader):
@@ -165,6 +201,7 @@ def _unpooled(batches: Iterator[Any], pool: SlotPool, out: ReusedBuffers,
               normalize: VisualConfig | None) -> Iterator[Any]:
     for batch in batches:
         if isinstance(batch, dict) and isinstance(batch.get('image'), PooledImages):
+            batch = _restore(batch)
             batch['image'] = pool.take(batch['image'], out, normalize)
         elif normalize is not None:
             _normalize_batch(batch, normalize)
