@@ -47,7 +47,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='convert around chunks that fail their CRC (counted and reported) '
                              'instead of failing')
     parser.add_argument('--overwrite', action='store_true', help='replace existing scene folders')
-    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
 def config_from_args(args: argparse.Namespace) -> ConvertConfig:

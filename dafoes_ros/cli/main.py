@@ -63,13 +63,8 @@ def build_parser(command: str) -> argparse.ArgumentParser:
                                      formatter_class=HelpFormatter)
     parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
     module.add_arguments(parser)
-    for action in parser._actions:  # sub-commands (dafoes bag info|repair) show their defaults too
-        if isinstance(action, argparse._SubParsersAction):
-            for sub in action.choices.values():
-                sub.formatter_class = HelpFormatter
-    if '--no-progress' not in parser._option_string_actions:  # a command may declare its own
-        parser.add_argument('--no-progress', action='store_true',
-                            help='no progress bars (they are drawn only when stderr is a terminal)')
+    parser.add_argument('--no-progress', action='store_true',
+                        help='no progress bars (they are drawn only when stderr is a terminal)')
     return parser
 
 

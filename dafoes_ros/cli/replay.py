@@ -34,8 +34,8 @@ from dafoes_ros.learning.inference.frame_encoder import ENCODERS
 from dafoes_ros.learning.inference.precision import PRECISIONS
 from dafoes_ros.msgs import serialize
 from dafoes_ros.nodes.force_estimator import WRENCH_TYPE
-from dafoes_ros.replay import ReplayConfig, ReplayResult, ReplayTopics, replay_bag
 from dafoes_ros.recording.bag_writer import BagWriter
+from dafoes_ros.replay import ReplayConfig, ReplayResult, ReplayTopics, replay_bag
 
 _TOPICS = ReplayTopics()
 

@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from dafoes_ros.core.alignment import (
     CleanStream,
@@ -47,6 +46,7 @@ from dafoes_ros.errors import BagError
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.msgs import stamp_to_ns
 from dafoes_ros.nodes import topics
+from dafoes_ros.progress import progress
 from dafoes_ros.recording.bag_reader import BagReader
 from dafoes_ros.recording.frames import PNG_ENCODERS, PngPool, frame_pixels
 from dafoes_ros.recording.mapping import (
@@ -340,7 +340,8 @@ def _collect(
     encoder = 'jpeg' if m.layout == 'generalized' else cfg.png_encoder
     with (
         PngPool(encoder=encoder, level=cfg.png_level, workers=cfg.workers) as pool,
-        tqdm(total=total, unit='msg', desc=reader.path.name, disable=not cfg.progress) as bar,
+        progress(total=total, unit='msg', desc=reader.path.name,
+                 enabled=None if cfg.progress else False) as bar,
     ):
         for conn, recv_ns, msg in reader.messages(all_conns):
             try:
