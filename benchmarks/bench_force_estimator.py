@@ -23,12 +23,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.learning.data import DatasetStats, VisualConfig
 from dafoes_ros.learning.inference import LiveForceEstimator
 from dafoes_ros.learning.models import ModelConfig, build_model, make_checkpoint, save_checkpoint
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.force_estimator import ForceEstimator
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext

@@ -35,8 +35,8 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from dafoes_ros.cli.record import record_synthetic
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import new_message, serialize, typestore
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.recorder import TOPIC_TYPES, RecorderNode

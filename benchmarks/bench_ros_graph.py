@@ -47,8 +47,8 @@ sys.path[:0] = [str(ROOT), str(ROOT / 'tests')]
 
 from dafoes_ros.core.kinematics import elfin3_model  # noqa: E402
 from dafoes_ros.devices.touch_x.motion import demo_motion  # noqa: E402
+from dafoes_ros.formats import topics  # noqa: E402
 from dafoes_ros.msgs import stamp_to_ns  # noqa: E402
-from dafoes_ros.nodes import topics  # noqa: E402
 from dafoes_ros.nodes.host.inprocess import InProcessHost  # noqa: E402
 from dafoes_ros.nodes.host.interface import Node, NodeContext  # noqa: E402
 from dafoes_ros.nodes.host.params import load_yaml_overrides  # noqa: E402

@@ -31,7 +31,7 @@ import pinocchio as pin
 from dafoes_ros.core.kinematics import ELFIN3_HOME, DiffIK, elfin3_model, solve_ik
 from dafoes_ros.core.teleop import TeleopController
 from dafoes_ros.devices.touch_x.motion import HapticSample, Waypoint, WaypointMotion
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.teleop import Teleop

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from dafoes_ros.errors import BagError
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.force_estimator import WRENCH_TYPE, ForceEstimator
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext, Publisher

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import new_message, ns_to_stamp, serialize
-from dafoes_ros.nodes import topics
 from dafoes_ros.recording.bag_writer import BagOptions, BagWriter
 
 T0 = 1_700_000_000_000_000_000

@@ -12,8 +12,8 @@ from test_camera_sources import H, W, write_video
 
 from dafoes_ros.devices.common import Level
 from dafoes_ros.errors import ParameterError
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import deserialize, stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.camera import Camera
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 

@@ -10,8 +10,8 @@ import pytest
 
 from dafoes_ros.core.kinematics import ELFIN3_HOME, elfin3_model
 from dafoes_ros.devices.touch_x.motion import HapticSample, Waypoint, WaypointMotion
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.teleop_graph import simulated_teleop

@@ -10,9 +10,9 @@ import yaml
 from bagfactory import INFO, T0, Record, session, write_bag
 from scipy.spatial.transform import Rotation
 
+from dafoes_ros.formats import topics
 from dafoes_ros.learning.data.readers import read_dafoes_scene
 from dafoes_ros.msgs import new_message
-from dafoes_ros.nodes import topics
 from dafoes_ros.recording.converter import ConversionError, ConvertConfig, convert_bag
 
 CFG = ConvertConfig(progress=False)

@@ -15,7 +15,7 @@ from dafoes_ros.devices.common import Level
 from dafoes_ros.devices.elfin.sim import ElfinSimController
 from dafoes_ros.devices.forceps.sim import SimulatedEsp32
 from dafoes_ros.devices.sri_ft.sim import FtSimBox
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.device_node import DeviceRunner
 from dafoes_ros.nodes.host import InProcessHost, Node
 from dafoes_ros.nodes.host.params import load_yaml_overrides

@@ -10,7 +10,7 @@ import pytest
 
 from dafoes_ros.devices.common import Backoff, DeviceClient, DeviceConnectionError, Level
 from dafoes_ros.errors import DeviceError, ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.device_node import DeviceNodeConfig, DeviceRunner
 from dafoes_ros.nodes.host import InProcessHost, Node, NodeContext
 

@@ -14,8 +14,8 @@ import pytest
 from dafoes_ros.devices.common import ConnectionState, Level
 from dafoes_ros.devices.elfin.client import JOINT_NAMES
 from dafoes_ros.errors import ParameterError
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.elfin_driver import ElfinDriver
 from dafoes_ros.nodes.elfin_sim import ElfinSim
 from dafoes_ros.nodes.host import InProcessHost, Node, NodeContext

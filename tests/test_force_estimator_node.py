@@ -16,11 +16,11 @@ import pytest
 from dafoes_ros.core.haptic_feedback import HapticFeedback, HapticFeedbackConfig
 from dafoes_ros.core.kinematics import as_se3
 from dafoes_ros.errors import ModelError, ParameterError
+from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.learning.inference import LiveForceEstimator
 from dafoes_ros.learning.models import FORMAT_VERSION
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.force_estimator import ForceEstimator, ForceEstimatorConfig
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext

@@ -11,7 +11,7 @@ import pytest
 
 from dafoes_ros.devices.common import Level
 from dafoes_ros.devices.forceps.sim import SimulatedEsp32
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.forceps_bridge import ForcepsBridge
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 

@@ -12,7 +12,7 @@ import pytest
 from dafoes_ros.cli.main import main as dafoes
 from dafoes_ros.core.ft_compensation import CompensationConfig
 from dafoes_ros.core.kinematics import ELFIN3_HOME, elfin3_model
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.ft_compensation import FtCompensation
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext

@@ -12,8 +12,8 @@ import pytest
 
 from dafoes_ros.devices.common import Level
 from dafoes_ros.devices.sri_ft.sim import FtSimBox, FtSimConfig
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.ft_sensor import FtSensor
 from dafoes_ros.nodes.host import InProcessHost, Node, NodeContext
 

@@ -30,7 +30,7 @@ from dafoes_ros.msgs.typestore import _NUMPY_DTYPES
 MSGS = Path(__file__).resolve().parents[1] / 'dafoes_msgs'
 MSG_FILES = sorted((MSGS / 'msg').glob('*.msg'))
 
-#: Standard types the project publishes or records (DESIGN.md, dafoes_ros.nodes.topics).
+#: Standard types the project publishes or records (DESIGN.md, dafoes_ros.formats.topics).
 STANDARD_TYPES = (
     'builtin_interfaces/msg/Time',
     'std_msgs/msg/Header',

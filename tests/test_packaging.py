@@ -193,6 +193,14 @@ def test_only_the_rclpy_host_imports_rclpy() -> None:
             assert 'dafoes_ros.nodes.host.rclpy_host' not in imports, rel
 
 
+@pytest.mark.parametrize('package', ['protocols', 'devices', 'core', 'formats', 'recording', 'learning'])
+def test_the_layers_below_the_nodes_never_import_them(package: str) -> None:
+    """DESIGN.md's layers: topic names, formats and the converter live below the nodes."""
+    for path in sorted((ROOT / 'dafoes_ros' / package).rglob('*.py')):
+        nodes = sorted(n for n in _imports(path) if n == 'dafoes_ros.nodes' or n.startswith('dafoes_ros.nodes.'))
+        assert not nodes, f'{path.relative_to(ROOT)} imports {nodes}'
+
+
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
 def test_launch_file_compiles_and_names_installed_executables_and_configs(
     path: Path, tmp_path: Path, setup_py: tuple[dict[str, Any], dict[str, Any]]

@@ -10,7 +10,7 @@ from bagcheck import bag_info, mcap_messages, rosbags_messages, stamp_ns, topic_
 
 from dafoes_ros.cli.main import main as dafoes
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.recorder import RecorderNode
 from dafoes_ros.nodes.synthetic_source import SyntheticSourceNode

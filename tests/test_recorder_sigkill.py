@@ -15,7 +15,7 @@ import pytest
 import yaml
 from bagcheck import bag_info, complete_messages, mcap_messages, rosbags_messages, stamp_ns, topic_counts
 
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.recording.bag_reader import BagReader
 from dafoes_ros.recording.mcap_scan import is_complete
 from dafoes_ros.recording.reindex import repair_bag

@@ -14,7 +14,7 @@ from dafoes_ros.cli.main import main
 from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig
 from dafoes_ros.devices.touch_x.hand import HandConfig, OperatorHand
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.force_estimator import ForceEstimatorConfig
 from dafoes_ros.nodes.touch_x_sim import TouchXSimConfig
 from dafoes_ros.sim.haptic_loop import (

@@ -14,7 +14,7 @@ from dafoes_ros.core.ft_compensation import ToolLoad, load_wrench
 from dafoes_ros.core.kinematics import ELFIN3_HOME, elfin3_model
 from dafoes_ros.devices.touch_x.motion import demo_motion
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.forceps_sim import ForcepsSim
 from dafoes_ros.nodes.ft_sim import FtSim
 from dafoes_ros.nodes.host.inprocess import InProcessHost

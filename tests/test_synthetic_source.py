@@ -10,9 +10,9 @@ import pytest
 from dafoes_ros.core.synthetic import SyntheticConfig, SyntheticSession
 from dafoes_ros.core.synthetic_camera import TIP_COLOR, CameraModel, SyntheticCamera
 from dafoes_ros.errors import ParameterError
+from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.synthetic_source import SyntheticSourceNode

@@ -10,8 +10,8 @@ import pytest
 from dafoes_ros.core.kinematics import ELFIN3_HOME, elfin3_model
 from dafoes_ros.core.teleop import TeleopConfig
 from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import new_message
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.teleop import Teleop

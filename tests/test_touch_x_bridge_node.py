@@ -14,8 +14,8 @@ from dafoes_ros.devices.common import Level
 from dafoes_ros.devices.touch_x.motion import demo_motion
 from dafoes_ros.devices.touch_x.sender import SenderConfig
 from dafoes_ros.devices.touch_x.sim import SimulatedTouchX
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.params import load_yaml_overrides
 from dafoes_ros.nodes.touch_x_bridge import TouchXBridge

@@ -22,8 +22,8 @@ from dafoes_ros.core.kinematics.chain import KinematicsError
 from dafoes_ros.core.kinematics.pose import as_pose7, as_se3
 from dafoes_ros.devices.camera.client import CameraClient, CameraConfig, Frame
 from dafoes_ros.errors import ParameterError
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import ns_to_stamp
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.device_node import DeviceNodeConfig, DeviceRunner
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext

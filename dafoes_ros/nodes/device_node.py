@@ -30,7 +30,7 @@ from dafoes_ros.devices.common import (
     diagnostic_array,
 )
 from dafoes_ros.errors import DeviceError, ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.interface import NodeContext, Publisher
 
 D = TypeVar('D', bound=DeviceClient)

@@ -31,8 +31,8 @@ from dafoes_ros.devices.elfin.client import (
     ElfinTargetError,
     ServoPeriodError,
 )
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import ns_to_stamp
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.device_node import DeviceNodeConfig, DeviceRunner, require_positive
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext

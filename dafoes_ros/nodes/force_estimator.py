@@ -50,11 +50,11 @@ from dafoes_ros.core.kinematics import as_se3
 from dafoes_ros.core.kinematics.static_tree import StaticTree, add_transforms, static_transform
 from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
 from dafoes_ros.errors import DafoesError, ModelError, ParameterError
+from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.learning.inference import LiveForceEstimator
 from dafoes_ros.learning.inference.frame_encoder import ENCODERS, InlineEncoder, ThreadedEncoder
 from dafoes_ros.msgs import ns_to_stamp, stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.device_node import require_positive
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext, Publisher

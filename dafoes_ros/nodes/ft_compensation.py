@@ -21,7 +21,7 @@ from dafoes_ros.core.ft_compensation import CompensationConfig, Compensator
 from dafoes_ros.core.kinematics import TOOL_FRAME, ToolConfig, elfin3_model
 from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.joint_state import ordered_positions

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 from dafoes_ros.devices.common import Level
 from dafoes_ros.devices.sri_ft.client import FtSample, FtSensorClient, FtSensorConfig
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import ns_to_stamp
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.device_node import DeviceNodeConfig, DeviceRunner, require_positive
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext

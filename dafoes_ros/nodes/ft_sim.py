@@ -34,7 +34,7 @@ from dafoes_ros.core.ft_compensation import CompensationConfig, ToolLoad, Vec3, 
 from dafoes_ros.core.kinematics import ToolConfig, elfin3_model
 from dafoes_ros.devices.sri_ft.sim import FtSimBox, FtSimConfig
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.host.params import ParameterSet, declare_dataclass, merge_overrides

@@ -17,7 +17,7 @@ from pathlib import Path
 from rosbags.interfaces import Connection
 
 from dafoes_ros.errors import BagError, ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.recording.bag_writer import BagOptions, BagWriter, session_custom_data

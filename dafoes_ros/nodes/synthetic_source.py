@@ -16,7 +16,7 @@ import numpy as np
 from dafoes_ros.core.synthetic import SyntheticConfig, SyntheticSession, ToolSample
 from dafoes_ros.core.synthetic_camera import CameraModel, SyntheticCamera
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 

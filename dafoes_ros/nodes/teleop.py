@@ -24,8 +24,8 @@ import numpy as np
 from dafoes_ros.core.kinematics import as_pose7
 from dafoes_ros.core.teleop import GraspCommander, Mode, TeleopCommand, TeleopConfig, TeleopController
 from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
+from dafoes_ros.formats import topics
 from dafoes_ros.msgs import ns_to_stamp
-from dafoes_ros.nodes import topics
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.joint_state import ordered_positions

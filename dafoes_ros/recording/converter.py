@@ -43,9 +43,9 @@ from dafoes_ros.core.alignment import (
 from dafoes_ros.core.kinematics.chain import KinematicsError
 from dafoes_ros.core.kinematics.static_tree import StaticTree, add_transforms, static_transform
 from dafoes_ros.errors import BagError
+from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.progress import progress
 from dafoes_ros.recording.bag_reader import BagReader
 from dafoes_ros.recording.frames import PNG_ENCODERS, PngPool, frame_pixels

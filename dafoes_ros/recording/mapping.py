@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from dafoes_ros.errors import BagError
-from dafoes_ros.formats import generalized
+from dafoes_ros.formats import generalized, topics
 from dafoes_ros.formats.scene import (
     HAPTIC_JOINTS,
     HAPTIC_ORIENTATION,
@@ -46,7 +46,6 @@ from dafoes_ros.formats.scene import (
     STATE_COLUMNS,
 )
 from dafoes_ros.msgs import stamp_to_ns
-from dafoes_ros.nodes import topics
 from dafoes_ros.recording.bag_reader import MissingTopicError
 
 LAYOUTS = ('rig', 'generalized')

@@ -13,7 +13,10 @@ Chunks are closed here (not by the ``mcap`` writer) at about 1 MiB of records or
 
 from __future__ import annotations
 
+import ctypes
+import sys
 from collections.abc import Mapping
+from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import cast
@@ -32,6 +35,34 @@ COMPRESSIONS: dict[str, CompressionType] = {
 #: Uncompressed records per chunk before it is closed (rosbag2 and rosbags use 1 MiB too).
 CHUNK_SIZE = 2**20
 _MESSAGE_OVERHEAD = 9 + 22  # record head + channel, sequence, log and publish time
+
+
+_M_TRIM_THRESHOLD = -1  # glibc mallopt parameters
+_M_MMAP_THRESHOLD = -3
+#: Heap the process keeps after freeing chunk buffers (glibc), see :func:`keep_chunk_memory`.
+KEEP_HEAP_BYTES = 64 * 2**20
+
+
+@cache
+def keep_chunk_memory() -> bool:
+    """Let glibc reuse freed chunk-sized buffers instead of unmapping and faulting them again.
+
+    Each chunk passes through a few fresh 1 MiB buffers (the ``mcap`` writer's record
+    builders); with glibc's defaults, freeing them hands the pages back to the kernel and the
+    next chunk faults them in again, which halves the recorder's throughput next to camera
+    frames of the same size. Raising the mmap and trim thresholds keeps up to
+    :data:`KEEP_HEAP_BYTES` of freed heap in the process. Done once per process, on Linux
+    with glibc only; returns whether it was done.
+    """
+    if not sys.platform.startswith('linux'):
+        return False
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return False
+    return bool(
+        mallopt(_M_MMAP_THRESHOLD, KEEP_HEAP_BYTES // 4) and mallopt(_M_TRIM_THRESHOLD, KEEP_HEAP_BYTES)
+    )
 
 
 def _library() -> str:
@@ -58,6 +89,7 @@ class McapFileWriter:
         if compression not in COMPRESSIONS:
             raise BagError(f'compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}')
         self.path = path
+        keep_chunk_memory()
         try:
             self.bio = path.open('xb')
         except FileExistsError:

@@ -38,7 +38,7 @@ from dafoes_ros.devices.elfin.sim import ElfinSimController
 from dafoes_ros.devices.sri_ft.sim import FtSimConfig
 from dafoes_ros.devices.touch_x.hand import HandConfig
 from dafoes_ros.devices.touch_x.motion import HapticSample, Waypoint, WaypointMotion
-from dafoes_ros.nodes import topics
+from dafoes_ros.formats import topics
 from dafoes_ros.nodes.camera import Camera
 from dafoes_ros.nodes.ft_compensation import FtCompensation
 from dafoes_ros.nodes.ft_sensor import FtSensor

@@ -1,4 +1,5 @@
-"""Default topic names of the rig graph (each node lets a parameter override its own)."""
+"""Default topic names of the rig graph: the nodes publish on them (each lets a parameter
+override its own), the recorder records them and the converter reads them."""
 
 CAMERA_IMAGE = '/camera/color/image_raw'  # sensor_msgs/Image, 30 Hz
 CAMERA_INFO = '/camera/color/camera_info'  # sensor_msgs/CameraInfo
