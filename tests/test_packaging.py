@@ -197,7 +197,7 @@ def test_only_the_rclpy_host_imports_rclpy() -> None:
 def test_the_layers_below_the_nodes_never_import_them(package: str) -> None:
     """DESIGN.md's layers: topic names, formats and the converter live below the nodes."""
     for path in sorted((ROOT / 'dafoes_ros' / package).rglob('*.py')):
-        nodes = sorted(n for n in _imports(path) if n == 'dafoes_ros.nodes' or n.startswith('dafoes_ros.nodes.'))
+        nodes = sorted(n for n in _imports(path) if n.split('.')[:2] == ['dafoes_ros', 'nodes'])
         assert not nodes, f'{path.relative_to(ROOT)} imports {nodes}'
 
 
