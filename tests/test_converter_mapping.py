@@ -257,3 +257,39 @@ def test_a_corrupt_chunk_fails_the_conversion_or_is_skipped_and_reported(tmp_pat
     [chunk] = result.report['corrupt_chunks']
     assert mcap.name in chunk and any('skipped' in w for w in result.warnings)
     assert result.report['frames']['written'] > 0
+
+
+def test_the_tool_pose_from_tf_instead_of_a_pose_topic(tmp_path: Path) -> None:
+    def tf(t: int, _: int) -> dict[str, Any]:
+        s = seconds(t)
+        other = {'header': header(t, 'world'), 'child_frame_id': 'camera',
+                 'transform': {'translation': {'x': 9.0, 'y': 9.0, 'z': 9.0},
+                               'rotation': {'x': 0.0, 'y': 0.0, 'z': 0.0, 'w': 1.0}}}
+        tool = {'header': header(t, 'base_link'), 'child_frame_id': 'tool0',
+                'transform': {'translation': {'x': s, 'y': 0.5, 'z': 0.25},
+                              'rotation': {'x': 0.0, 'y': 0.0, 'z': 1.0, 'w': 0.0}}}
+        return {'transforms': [other, tool]}  # an unrelated edge in the same message
+
+    mapping = tmp_path / 'tf.yaml'
+    mapping.write_text(
+        'layout: rig\nclock: /robot/joint_states\n'
+        'state:\n'
+        '  - {slots: robot_joints, topic: /robot/joint_states, field: position}\n'
+        '  - {slots: robot_pose, tf: {parent: base_link, child: tool0}}\n'
+        f'force: {{topic: {WRENCH}}}\nimage: {{topic: {RS_IMAGE}}}\n'
+    )
+    streams: Streams = {
+        '/robot/joint_states': ('sensor_msgs/msg/JointState', periodic(200, 0.4),
+                                lambda t, _: joint_state(t, 6)),
+        '/tf': ('tf2_msgs/msg/TFMessage', periodic(100, 0.4), tf),
+        WRENCH: ('geometry_msgs/msg/WrenchStamped', periodic(200, 0.4), lambda t, _: wrench(t)),
+        RS_IMAGE: ('sensor_msgs/msg/CompressedImage', periodic(30, 0.4, start_ns=T0 + 20_000_000), jpeg),
+    }
+    result = convert_bag(write(tmp_path / 'tf.mcap', streams), tmp_path / 'out',
+                         ConvertConfig(progress=False, mapping=load_mapping(mapping)))
+    rows = read_rows(result.scene_dir / 'labels.csv')
+    assert len(rows) > 60
+    for row in rows:  # the latest TF sample at or before the row (100 Hz: up to 10 ms old)
+        s = seconds(int(row['timestamp_ns']))
+        assert s - 0.0101 <= float(row['robot_px']) <= s
+        assert (float(row['robot_py']), float(row['robot_qz']), float(row['robot_qw'])) == (0.5, 1.0, 0.0)
