@@ -42,6 +42,7 @@ setup(
         'scipy>=1.11',
         'PyYAML>=6.0',
         'rosbags==0.11.9',
+        'mcap==1.6.0',  # the MCAP writer (chunk CRCs, lz4/zstd) and the index of damaged bags
         'opencv-python-headless>=4.9',
         'fpng==0.1.0',
         'tqdm>=4.66',
@@ -60,7 +61,6 @@ setup(
             'pytest-xdist>=3.5',
             'pytest-timeout>=2.3',
             'hypothesis>=6.100',
-            'mcap==1.6.0',
             'mcap-ros2-support==0.6.0',
             'colcon-core==0.21.3',
             'colcon-ros==0.5.0',

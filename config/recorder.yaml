@@ -14,6 +14,7 @@ recorder:
     max_bag_size: 0           # payload bytes per file before a new file starts; 0: no split
     max_bag_duration_s: 0.0   # seconds of message time per file; 0: no split
     chunk_interval_s: 1.0     # longest time a message waits in memory before reaching disk
+    compression: none         # MCAP chunks: none | lz4 (31 % of the size) | zstd (22 %), CRCs either way
     depth: 100
     session:
       material: ''            # e.g. ecoflex_00_30, dragonskin_20

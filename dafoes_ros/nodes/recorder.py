@@ -81,6 +81,8 @@ class RecorderConfig:
     max_bag_size: int = 0
     max_bag_duration_s: float = 0.0
     chunk_interval_s: float = 1.0
+    #: MCAP chunk compression: none | zstd | lz4 (chunks carry CRCs either way).
+    compression: str = 'none'
     depth: int = 100
     latched_topics: tuple[str, ...] = _LATCHED_TOPICS
     session: SessionMetadata = field(default_factory=SessionMetadata)
@@ -122,7 +124,8 @@ class RecorderNode(Node):
         self.config = cfg = ctx.declare_config(RecorderConfig)
         pairs = resolve_types(ctx.name, cfg)
         try:
-            options = BagOptions(cfg.storage, cfg.max_bag_size, cfg.max_bag_duration_s, cfg.chunk_interval_s)
+            options = BagOptions(cfg.storage, cfg.max_bag_size, cfg.max_bag_duration_s, cfg.chunk_interval_s,
+                                 cfg.compression)
         except BagError as exc:
             raise ParameterError(f'node {ctx.name!r}: {exc}') from None
         start = ctx.now_ns()
