@@ -42,6 +42,7 @@ setup(
         'scipy>=1.11',
         'PyYAML>=6.0',
         'rosbags==0.11.9',
+        'isal>=1.6',  # zlib's CRC-32 at ISA-L speed: the converter checks every MCAP chunk
         'mcap==1.6.0',  # the MCAP writer (chunk CRCs, lz4/zstd) and the index of damaged bags
         'opencv-python-headless>=4.9',
         'fpng==0.1.0',

@@ -38,7 +38,7 @@ def run(duration_s: float, workdir: Path) -> list[tuple[str, float]]:
         ('baseline: opencv, 1 thread, PNG level 1', ConvertConfig(png_encoder='opencv', workers=1)),
         (f'opencv, {cpus} threads, PNG level 1', ConvertConfig(png_encoder='opencv')),
         (f'opencv, {cpus} threads, level 0 (uncompressed)', ConvertConfig(png_encoder='opencv', png_level=0)),
-        (f'default: fpng, {cpus} threads', ConvertConfig()),
+        (f'default: fpng, {cpus} processes', ConvertConfig()),
     ]
     results = []
     for name, config in settings:

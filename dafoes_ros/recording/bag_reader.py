@@ -354,8 +354,9 @@ class BagReader:
         """Add the project's types the bag does not embed; report differing definitions."""
         store, ours = self._store, typestore()
         assert store is not None
-        missing = {k: v for k, v in ours.fielddefs.items() if k not in store.fielddefs}
-        if missing:
+        needed = _closure(ours.fielddefs, {c.msgtype for c in self._connections})
+        missing = {k: ours.fielddefs[k] for k in needed if k not in store.fielddefs}
+        if missing:  # only the bag's types and what they use: registering all of Jazzy costs 0.1 s
             store.register(missing)
         present = {c.msgtype for c in self._connections}
         for name in PROJECT_TYPES:
@@ -522,6 +523,26 @@ def _connection(cid: int, channel: Channel, schema: Schema | None, digest: str |
         ext=ConnectionExtRosbag2(serialization_format=channel.message_encoding, offered_qos_profiles=qos),
         owner=None,
     )
+
+
+def _closure(fielddefs: dict[str, Any], names: set[str]) -> set[str]:
+    """``names`` that ``fielddefs`` defines, and every type their fields use, recursively."""
+
+    def referenced(value: Any) -> set[str]:
+        if isinstance(value, str):
+            return {value} if value in fielddefs else set()
+        if isinstance(value, (tuple, list)):
+            return set().union(*(referenced(v) for v in value)) if value else set()
+        return set()
+
+    found: set[str] = set()
+    todo = [n for n in names if n in fielddefs]
+    while todo:
+        name = todo.pop()
+        if name not in found:
+            found.add(name)
+            todo.extend(referenced(fielddefs[name][1]) - found)
+    return found
 
 
 def _typestore_of(bag: Path, connections: Sequence[Connection]) -> Typestore:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
+from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -140,27 +142,122 @@ def write_jpeg(path: Path, pixels: np.ndarray, conversion: int | None, params: l
         raise FrameError(f'cannot write {path}')
 
 
+#: Frames at least this large go to worker processes with fpng (smaller ones are not worth it).
+PROCESS_MIN_BYTES = 256 * 1024
+#: Shared-memory frame slots per worker process.
+SLOTS_PER_PROCESS = 8
+
+
+def _fpng_process(shm_name: str, slot_bytes: int, tasks: Any, done: Any) -> None:
+    """Worker process: encode the frames put in shared-memory slots with fpng, write them."""
+    shm = SharedMemory(name=shm_name)
+    try:
+        while (task := tasks.get()) is not None:
+            slot, path, shape, conversion = task
+            try:
+                pixels = np.ndarray(shape, np.uint8, buffer=shm.buf, offset=slot * slot_bytes)
+                write_fpng(Path(path), pixels, conversion, [])
+                del pixels
+                done.put((slot, None))
+            except Exception as exc:  # reported to the converter, which raises it
+                done.put((slot, f'{type(exc).__name__}: {exc}'))
+    finally:
+        shm.close()
+
+
+class _FpngProcesses:
+    """fpng on worker processes: fpng holds the GIL, so threads cannot encode in parallel with
+    the reading; each frame is copied once into a shared-memory slot."""
+
+    def __init__(self, workers: int, slot_bytes: int) -> None:
+        ctx = multiprocessing.get_context('fork')  # no start-up imports; the pool starts first
+        slots = workers * SLOTS_PER_PROCESS
+        self.slot_bytes = slot_bytes
+        self._shm = SharedMemory(create=True, size=slots * slot_bytes)
+        self._tasks, self._done = ctx.SimpleQueue(), ctx.SimpleQueue()
+        self._free = deque(range(slots))
+        self._busy = 0
+        self._error: str | None = None
+        self.procs = [ctx.Process(target=_fpng_process, args=(self._shm.name, slot_bytes, self._tasks,
+                                                                self._done), daemon=True)
+                       for _ in range(workers)]
+        for proc in self.procs:
+            proc.start()
+
+    def _collect(self) -> None:
+        slot, error = self._done.get()
+        self._busy -= 1
+        self._free.append(slot)
+        if error is not None and self._error is None:
+            self._error = error
+
+    def submit(self, path: Path, pixels: np.ndarray, conversion: int | None) -> None:
+        while not self._free:
+            self._collect()
+        if self._error is not None:
+            raise FrameError(self._error)
+        slot = self._free.popleft()
+        view = np.ndarray(pixels.shape, np.uint8, buffer=self._shm.buf, offset=slot * self.slot_bytes)
+        view[...] = pixels
+        del view
+        self._busy += 1
+        self._tasks.put((slot, str(path), pixels.shape, conversion))
+
+    def close(self, wait: bool) -> None:
+        """Wait for the queued frames (``wait``), stop the workers, free the shared memory."""
+        try:
+            while wait and self._busy:
+                self._collect()
+        finally:
+            for _ in self.procs:
+                self._tasks.put(None)
+            for proc in self.procs:
+                proc.join(timeout=10)
+                if proc.is_alive():
+                    proc.kill()
+            self._shm.close()
+            self._shm.unlink()
+        if wait and self._error is not None:
+            raise FrameError(self._error)
+
+
 class PngPool:
-    """Write PNGs on a thread pool, with bounded memory.
+    """Write PNGs on a thread pool (or worker processes), with bounded memory.
 
     ``encoder`` 'fpng' (default) is about 20x faster than libpng's fastest level at a similar
     size; 'opencv' uses libpng at zlib ``level`` (OpenCV releases the GIL, fpng does not);
-    'jpeg' writes JPEGs instead (the dVRK layout).
-    Use as a context manager; :meth:`submit` blocks when ``2 * workers`` writes are pending,
-    and leaving the context waits for every write and re-raises the first failure.
+    'jpeg' writes JPEGs instead (the dVRK layout). Because fpng holds the GIL, camera-size
+    frames (at least :data:`PROCESS_MIN_BYTES`) with fpng and more than one worker go to
+    ``workers`` processes through shared memory (``processes``: None decides so; False keeps
+    threads). Use as a context manager; :meth:`submit` blocks when the queue is full, and
+    leaving the context waits for every write and re-raises the first failure.
     """
 
-    def __init__(self, *, encoder: str = 'fpng', level: int = 1, workers: int = 0) -> None:
+    def __init__(self, *, encoder: str = 'fpng', level: int = 1, workers: int = 0,
+                 processes: bool | None = None) -> None:
         if encoder not in (*PNG_ENCODERS, 'jpeg'):
             raise FrameError(f'PNG encoder must be one of {PNG_ENCODERS}, got {encoder!r}')
         self.params = png_params(level)
         self._write = {'fpng': write_fpng, 'opencv': write_png, 'jpeg': write_jpeg}[encoder]
         self.workers = workers or max(1, os.cpu_count() or 1)
+        self._processes_allowed = encoder == 'fpng' and self.workers > 1 and processes is not False
+        self._processes: _FpngProcesses | None = None
         self._pool = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix='png')
         self._pending: deque[Future[None]] = deque()
 
+    @property
+    def processes(self) -> list[multiprocessing.process.BaseProcess]:
+        """The worker processes, once camera-size frames started them (else empty)."""
+        return list(self._processes.procs) if self._processes is not None else []
+
     def submit(self, path: Path, pixels: np.ndarray, conversion: int | None) -> None:
         """Queue one PNG write."""
+        if self._processes is None and self._processes_allowed and pixels.nbytes >= PROCESS_MIN_BYTES \
+                and not self._pending:
+            self._processes = _FpngProcesses(self.workers, 2 * pixels.nbytes)
+        if self._processes is not None and pixels.nbytes <= self._processes.slot_bytes:
+            self._processes.submit(path, pixels, conversion)
+            return
         while len(self._pending) >= 2 * self.workers:
             self._pending.popleft().result()
         self._pending.append(self._pool.submit(self._write, path, pixels, conversion, self.params))
@@ -182,3 +279,5 @@ class PngPool:
                     self._pending.popleft().result()
         finally:
             self._pool.shutdown(wait=True, cancel_futures=exc is not None)
+            if self._processes is not None:
+                self._processes.close(wait=exc is None)

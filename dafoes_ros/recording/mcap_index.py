@@ -14,7 +14,6 @@ match its CRC (or its size, or cannot be parsed); callers turn that into a
 from __future__ import annotations
 
 import struct
-import zlib
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import BinaryIO
 
 import lz4.frame  # type: ignore[import-untyped]
 import zstandard
+from isal.isal_zlib import crc32  # zlib's CRC-32, about 7x faster (ISA-L): every chunk is checked
 from mcap.data_stream import ReadDataStream
 from mcap.records import (
     Channel,
@@ -186,7 +186,7 @@ class McapIndex:
         data = bio.read(end - footer.summary_start)
         if footer.summary_crc:
             prefix = struct.pack('<BQQQ', OP_FOOTER, 20, footer.summary_start, footer.summary_offset_start)
-            if zlib.crc32(prefix, zlib.crc32(data)) != footer.summary_crc:
+            if crc32(prefix, crc32(data)) != footer.summary_crc:
                 self.problems.append(f'{name}: summary fails its CRC; indexed by reading every chunk')
                 return False
         stats: Statistics | None = None
@@ -349,8 +349,8 @@ class McapIndex:
             raise ChunkError(f'chunk holds {len(data)} bytes, its header says {size}')
         if crc == 0:
             self.unchecked_chunks += 1
-        elif zlib.crc32(data) != crc:
-            raise ChunkError(f'CRC mismatch (stored {crc:#010x}, computed {zlib.crc32(data):#010x})')
+        elif crc32(data) != crc:
+            raise ChunkError(f'CRC mismatch (stored {crc:#010x}, computed {crc32(data):#010x})')
         return _messages(data)
 
     def unchecked_note(self) -> str | None:
