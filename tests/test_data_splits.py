@@ -23,7 +23,7 @@ from dafoes_ros.learning.data import (
     normalize_images,
 )
 from dafoes_ros.learning.data import loader as loader_module
-from dafoes_ros.learning.data.loader import PooledCollate, PooledImages, PooledLoader, ReusedBuffers, SlotPool
+from dafoes_ros.learning.data.loader import PooledCollate, PooledImages, PooledLoader, SlotPool
 from dafoes_ros.learning.data.synthetic import (
     SyntheticCamera,
     write_dafoes_scene,
@@ -182,7 +182,7 @@ def test_loader_with_workers_and_config_from_dict(sources: Path) -> None:
             assert g['image'].dtype == torch.uint8 and torch.equal(g['image'], e['image'])
             assert torch.equal(g['state'], e['state']) and g['meta']['clip'] == e['meta']['clip']
     normalized = make_loader(train, batch_size=3, num_workers=2, normalize=train.visual)
-    got = list(normalized)  # held at once: reused output buffers must not be shared either
+    got = list(normalized)  # held at once
     for g, e in zip(got, expected, strict=True):
         assert g['image'].dtype == torch.float32
         torch.testing.assert_close(g['image'], normalize_images(e['image'], train.visual))
@@ -216,16 +216,3 @@ def test_pooled_collate_hands_images_over_through_slots(monkeypatch: pytest.Monk
     images = collate.pool.take(first['image'])
     assert torch.equal(images, second['image']) and images.shape == (3, 2, 3, 4, 4)
     assert isinstance(collate(samples)['image'], PooledImages)  # the slot is free again
-
-
-def test_reused_buffers_wait_until_nothing_holds_them() -> None:
-    buffers = ReusedBuffers(keep=2)
-    a = buffers.get((2, 3), torch.float32)
-    b = buffers.get((2, 3), torch.float32)
-    assert a.data_ptr() != b.data_ptr()  # a is held
-    a_ptr, view, array = a.data_ptr(), a[1], b.numpy()
-    del a, b
-    c = buffers.get((2, 3), torch.float32)
-    assert c.data_ptr() not in (a_ptr, array.ctypes.data)  # a view and an array keep theirs
-    del view, c
-    assert buffers.get((3,), torch.float32).data_ptr() == a_ptr  # free again: reused

@@ -8,12 +8,10 @@ the main process copies the batch out (into memory it reuses) and frees the slot
 no slot is ever seen by user code. With no free slot (or no workers, or pinned memory) the
 batch is collated as usual.
 
-The main process's copies go into output tensors it reuses (:class:`ReusedBuffers`): a
-fresh tensor of a batch's size is faulted in page by page, which costs more than the copy.
-A buffer is reused only when torch reports that nothing outside the loader holds its memory
-(no batch, view or NumPy array of it is alive), so a batch the caller keeps is never
-overwritten. With ``normalize`` (CPU training, or checks) the slot is normalized straight into
-a float32 output, the uint8 copy skipped.
+With ``normalize`` (CPU training, or checks) the slot is normalized straight into a float32
+output, the uint8 copy skipped. (Reusing the main process's output tensors as well would
+need torch's private storage use count to know that no batch, view or array still holds
+them: not done.)
 """
 
 from __future__ import annotations
@@ -29,36 +27,6 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler, default_collate, get_worker_info
 
 from dafoes_ros.learning.data.visual import VisualConfig, normalize_images
-
-#: torch's count of the users of a storage (private API; without it buffers are not reused).
-_USE_COUNT: Callable[[int], int] | None = getattr(torch._C, '_storage_Use_Count', None)
-
-
-def _users(buffer: torch.Tensor) -> int:
-    assert _USE_COUNT is not None
-    return _USE_COUNT(buffer.untyped_storage()._cdata)
-
-
-class ReusedBuffers:
-    """Output tensors of the main process, each reused once nothing outside holds its memory.
-
-    Up to ``keep`` buffers are kept; ``get`` returns a view of an idle one large enough (its
-    storage used by this object alone), else a new tensor.
-    """
-
-    def __init__(self, keep: int = 4) -> None:
-        self.keep = keep
-        self._buffers: list[tuple[torch.Tensor, int]] = []
-
-    def get(self, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
-        n = int(np.prod(shape))
-        for buffer, idle in self._buffers:
-            if buffer.dtype == dtype and buffer.numel() >= n and _users(buffer) == idle:
-                return buffer[:n].view(shape)
-        buffer = torch.empty(n, dtype=dtype)
-        if _USE_COUNT is not None and len(self._buffers) < self.keep:
-            self._buffers.append((buffer, _users(buffer)))
-        return buffer.view(shape)
 
 
 def normalize_into(images: torch.Tensor, config: VisualConfig, out: torch.Tensor) -> torch.Tensor:
@@ -99,14 +67,13 @@ class SlotPool:
             self.free[slot] = False
             return slot
 
-    def take(self, where: PooledImages, out: ReusedBuffers | None = None,
-             normalize: VisualConfig | None = None) -> torch.Tensor:
-        """The images of ``where`` copied out of their slot (normalized with ``normalize``),
-        into a buffer of ``out`` when given; the slot is freed."""
+    def take(self, where: PooledImages, normalize: VisualConfig | None = None) -> torch.Tensor:
+        """The images of ``where`` copied out of their slot (normalized with ``normalize``);
+        the slot is freed."""
         n = int(np.prod(where.shape))
         images = self.buffers[where.slot, :n].view(where.shape)
         dtype = torch.uint8 if normalize is None else torch.float32
-        target = out.get(where.shape, dtype) if out is not None else torch.empty(where.shape, dtype=dtype)
+        target = torch.empty(where.shape, dtype=dtype)
         if normalize is None:
             target.copy_(images)
         else:
@@ -187,22 +154,20 @@ class PooledLoader(DataLoader):
         self._slots = (self.prefetch_factor or 2) * self.num_workers + 2
         self._image_bytes = image_bytes
         self._normalize = normalize
-        self._out = ReusedBuffers()
 
     def __iter__(self) -> Iterator[Any]:  # type: ignore[override]
         pool = SlotPool(self._slots, self._image_bytes)  # before the workers start: they inherit it
         self._collate.pool = pool
         batches = super().__iter__()
         self._collate.pool = None
-        return _unpooled(batches, pool, self._out, self._normalize)
+        return _unpooled(batches, pool, self._normalize)
 
 
-def _unpooled(batches: Iterator[Any], pool: SlotPool, out: ReusedBuffers,
-              normalize: VisualConfig | None) -> Iterator[Any]:
+def _unpooled(batches: Iterator[Any], pool: SlotPool, normalize: VisualConfig | None) -> Iterator[Any]:
     for batch in batches:
         if isinstance(batch, dict) and isinstance(batch.get('image'), PooledImages):
             batch = _restore(batch)
-            batch['image'] = pool.take(batch['image'], out, normalize)
+            batch['image'] = pool.take(batch['image'], normalize)
         elif normalize is not None:
             _normalize_batch(batch, normalize)
         yield batch
