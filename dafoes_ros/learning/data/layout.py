@@ -1,19 +1,6 @@
 """The 54-element generalized state (Chua et al. layout) and how DaFoEs' 26 values fill it.
 
-Slots (paper, "Generalized state"):
-
-====== ==========================================
-0-5    force sensor (fx fy fz tx ty tz)
-6-8    tool position
-9-12   tool orientation quaternion (x y z w)
-13-15  linear velocity (base frame)
-16-18  angular velocity (base frame)
-19-25  joint angles (7)
-26-32  joint velocities (7)
-33-39  joint torques (7)
-40-46  desired joint angles (7)
-47-53  desired joint torques (7)
-====== ==========================================
+The slots (paper, "Generalized state") are those of :mod:`dafoes_ros.formats.generalized`.
 
 Where DaFoEs' 26 values go (:data:`DAFOES_TO_STATE`) is a decision, written here once:
 
