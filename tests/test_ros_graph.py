@@ -101,15 +101,16 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         time.sleep(1.0)  # discovery among the started processes
         camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
         peers = start_group(graph, 'peers', PEER_NODES, 'composed', overlay, realtime_priority=REALTIME)
+        servo_start = time.monotonic()
         # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
         # latched sample (and the recorder is the camera's first subscriber, so the bag holds
-        # every frame the camera published).
+        # every frame the camera published). The rig still servos for RUN_S in all.
         time.sleep(1.0)
         estimator = graph.start(
             'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
         )
         ready = ready and wait_for(lambda: 'model from' in estimator.text(), 60)
-        time.sleep(RUN_S)
+        time.sleep(max(3.0, RUN_S - (time.monotonic() - servo_start)))
         died = graph.dead()
         status: dict[str, int | None] = {}
         for p in [*peers, camera]:
