@@ -217,3 +217,40 @@ def test_datasets_pickle_for_spawned_workers(tmp_path: Path) -> None:
     clone = pickle.loads(pickle.dumps(ds))
     assert np.array_equal(clone[3]['image'].numpy(), ds[3]['image'].numpy())
     assert np.array_equal(clone[3]['state'].numpy(), ds[3]['state'].numpy())
+
+
+def _camera_pose(deg_x: float, deg_roll: float) -> np.ndarray:
+    """A camera above the workspace looking down (z down), tilted by ``deg_x`` and rolled."""
+    down = Rotation.from_euler('x', 180.0, degrees=True)
+    tilt = Rotation.from_euler('x', deg_x, degrees=True)
+    roll = Rotation.from_euler('z', deg_roll, degrees=True)
+    t = np.eye(4)
+    t[:3, :3] = (tilt * down * roll).as_matrix()
+    t[:3, 3] = [0.30, -0.25 * np.sin(np.radians(deg_x)), 0.35]
+    return t
+
+
+#: Points of the forceps in the tool frame: the two jaw tips, their hinge, a point up the shaft.
+TOOL_POINTS = np.array([[0.004, 0.0, 0.0], [-0.004, 0.0, 0.0], [0.0, 0.0, -0.015], [0.0, 0.0, -0.06]])
+
+
+@pytest.mark.parametrize('camera', [(0.0, 0.0), (40.0, 0.0), (25.0, 30.0)], ids=['down', 'oblique', 'rolled'])
+@pytest.mark.parametrize('a', [HFLIP, VFLIP, HFLIP @ rotation_z(8.0), rotation_z(-15.0) @ VFLIP,
+                               rotation_z(12.0) @ HFLIP @ VFLIP, rotation_z(17.0)],
+                         ids=['h', 'v', 'h.rot', 'rot.v', 'rot.h.v', 'rot'])
+def test_the_new_tool_pose_is_the_tool_the_warped_image_shows(
+    camera: tuple[float, float], a: np.ndarray
+) -> None:
+    """Every point of the tool in its new pose projects where the image warp puts that point."""
+    t_bc = _camera_pose(*camera)
+    k = SyntheticCamera().k
+    state = STATES[5:6].copy()
+    state[0, POSITION] = [0.31, 0.02, 0.03]
+    state[0, ORIENTATION] = Rotation.from_euler('xyz', [170.0, 12.0, 35.0], degrees=True).as_quat()
+    moved, _ = transform_state(state, np.zeros(3), a, t_bc, 'tool')
+    r, r_new = (Rotation.from_quat(s[0, ORIENTATION]).as_matrix() for s in (state, moved))
+    assert np.linalg.det(r_new) == pytest.approx(1.0)
+    warp = pixel_map(k, a)
+    before = project_point(k, t_bc, state[0, POSITION] + TOOL_POINTS @ r.T)
+    after = project_point(k, t_bc, moved[0, POSITION] + TOOL_POINTS @ r_new.T)
+    np.testing.assert_allclose(after, before @ warp[:, :2].T + warp[:, 2], atol=1e-6)

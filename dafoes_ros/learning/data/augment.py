@@ -95,11 +95,21 @@ def warp_frame(frame: np.ndarray, affine: np.ndarray) -> np.ndarray:
     return cv2.warpAffine(frame, affine, (frame.shape[1], frame.shape[0]), flags=cv2.INTER_LINEAR)
 
 
+#: The forceps' own symmetry: the reflection about the plane of their jaws (the tool frame's
+#: x-z plane, the shaft along z). A mirror of the camera image maps the tool onto the tool
+#: mirrored about that plane, i.e. the pose ``m R TOOL_MIRROR``: a proper rotation.
+TOOL_MIRROR = np.diag([1.0, -1.0, 1.0])
+
+
 def transform_state(states: np.ndarray, forces: np.ndarray, a: np.ndarray, t_base_camera: np.ndarray,
                     label_frame: str) -> tuple[np.ndarray, np.ndarray]:
     """Apply the camera-frame map ``a`` to (T, 54) states and a (3,) force label (joints untouched).
 
     ``label_frame`` ('tool' or 'base') is the frame of the force label and force-sensor slots.
+    With ``m`` the map in the base frame, a tool point ``q`` (tool frame) at ``p + R q`` goes to
+    ``m (p + R q)``: the new pose is ``(m p, m R)`` for a rotation, and ``(m p, m R S)`` for a
+    mirror, with ``S`` = :data:`TOOL_MIRROR` (the tool is symmetric under ``S``, so the same
+    points), whatever the camera's pose and in whichever order rotation and flips compose.
     """
     t = np.asarray(t_base_camera, dtype=np.float64).reshape(4, 4)
     m = t[:3, :3] @ a @ t[:3, :3].T
@@ -107,7 +117,7 @@ def transform_state(states: np.ndarray, forces: np.ndarray, a: np.ndarray, t_bas
     out = np.array(states, dtype=np.float64)
     out[:, POSITION] = (out[:, POSITION] - t[:3, 3]) @ m.T + t[:3, 3]
     r = Rotation.from_quat(out[:, ORIENTATION]).as_matrix()
-    r_new = m @ r @ m if det < 0 else m @ r  # (T, 3, 3), broadcast over the window
+    r_new = m @ r @ TOOL_MIRROR if det < 0 else m @ r  # (T, 3, 3), broadcast over the window
     out[:, ORIENTATION] = _positive_w(Rotation.from_matrix(r_new).as_quat())
     out[:, LINEAR_VELOCITY] = out[:, LINEAR_VELOCITY] @ m.T
     out[:, ANGULAR_VELOCITY] = det * out[:, ANGULAR_VELOCITY] @ m.T
