@@ -23,7 +23,9 @@ from dafoes_ros.learning.data import (
     normalize_images,
 )
 from dafoes_ros.learning.data import loader as loader_module
+from dafoes_ros.learning.data.clip import Clip
 from dafoes_ros.learning.data.loader import PooledCollate, PooledImages, PooledLoader, SlotPool
+from dafoes_ros.learning.data.splits import split_clips
 from dafoes_ros.learning.data.synthetic import (
     SyntheticCamera,
     write_dafoes_scene,
@@ -216,3 +218,19 @@ def test_pooled_collate_hands_images_over_through_slots(monkeypatch: pytest.Monk
     images = collate.pool.take(first['image'])
     assert torch.equal(images, second['image']) and images.shape == (3, 2, 3, 4, 4)
     assert isinstance(collate(samples)['image'], PooledImages)  # the slot is free again
+
+
+def _empty_clips(source: str, n: int) -> list[Clip]:
+    return [Clip(source=source, name=f'c{i}', path=Path(f'/{source}/c{i}'), frames=[],
+                 frame_ids=np.zeros(0, np.int64), states=np.zeros((0, 54)), forces=np.zeros((0, 3)))
+            for i in range(n)]
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_a_sources_test_clip_does_not_depend_on_the_other_sources(seed: int) -> None:
+    """The leak of a shared generator: trained on one source, tested on a mix, never a trained clip."""
+    alone, mixed = _empty_clips('dafoes', 47), _empty_clips('dvrk', 90)
+    train, val, test = split_clips(mixed, 'random', seed=seed)
+    _, _, both = split_clips(alone + mixed, 'random', seed=seed)
+    assert [c.key for c in both if c.source == 'dvrk'] == [c.key for c in test]
+    assert not {c.key for c in both} & {c.key for c in train + val}

@@ -46,6 +46,10 @@ def test_train_then_evaluate(experiment: Path, tmp_path: Path, capsys: pytest.Ca
     assert best['model_config']['image_size'] == 32 and best['model_config']['sequence_length'] == 5
     assert best['state_layout']['occluded_indices'] == list(range(6))
     assert best['image_pipeline']['size'] == 32 and len(best['normalization']['state_mean']) == 54
+    split = best['split']  # the run's clips, for evaluation never to test on a trained one
+    assert split['mode'] == 'random' and len(split['test']) == 2  # one per source
+    assert not set(split['test']) & set(split['train'] + split['val'])
+    assert len(split['train'] + split['val'] + split['test']) == 6
     assert main(['train', '--config', str(experiment), '--out', str(out), '--epochs', '3', '--resume']) == 0
     assert load_checkpoint(out / 'last.pt')['epoch'] == 3
 
@@ -164,3 +168,22 @@ def test_metrics_csv_keeps_the_epochs_up_to_the_checkpoint(tmp_path: Path) -> No
     log.epoch({'epoch': 1, 'train_mse': 0.9, 'val_mse': 1.0})
     log.close()
     assert (tmp_path / 'metrics.csv').read_text().splitlines() == ['epoch,train_mse,val_mse', '1,0.9,1.0']
+
+
+def test_a_model_of_one_source_is_never_tested_on_a_clip_it_trained_on(
+    experiment: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Trained on the dVRK source alone, evaluated on both: the dVRK test clip is the same."""
+    doc = yaml.safe_load(experiment.read_text())
+    dvrk = dict(doc['data']['sources'][1])
+    run = tmp_path / 'dvrk'
+    fast = ['--model', 'fc', '--epochs', '1', '--batch-size', '4', '--workers', '0', '--device', 'cpu',
+            '--no-progress']
+    assert main(['train', '--source', dvrk['path'], '--format', 'dvrk', *fast, '--out', str(run)]) == 0
+    trained = load_checkpoint(run / 'best.pt')['split']
+    assert main(['evaluate', str(run / 'best.pt'), '--config', str(experiment), '--out', str(tmp_path / 'e'),
+                 '--passes', '1', '--rate-passes', '0', '--no-plots', '--device', 'cpu']) == 0
+    summary = json.loads((tmp_path / 'e' / 'summary.json').read_text())
+    tested = {f'{name}/{clip}' for name, d in summary['datasets'].items() for clip in d['clips']}
+    assert tested and not tested & set(trained['train'] + trained['val'])
+    assert 'left out' not in caplog.text  # the split itself keeps them apart; the check is a guard

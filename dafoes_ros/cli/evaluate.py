@@ -66,10 +66,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
 
 
-def _with_stats(ds: ForceDataset, stats: DatasetStats, occlude: tuple[str, ...]) -> ForceDataset:
-    """The same samples normalized with the checkpoint's statistics (not the evaluation data's)."""
-    return ForceDataset(ds.clips, stats, window=ds.window, frames=ds.frames, visual=ds.visual, augment=None,
+def _with_stats(ds: ForceDataset, stats: DatasetStats, occlude: tuple[str, ...],
+                exclude: frozenset[str] = frozenset()) -> ForceDataset:
+    """The same samples normalized with the checkpoint's statistics (not the evaluation data's),
+    without the clips named in ``exclude``."""
+    clips = [c for c in ds.clips if c.key not in exclude]
+    return ForceDataset(clips, stats, window=ds.window, frames=ds.frames, visual=ds.visual, augment=None,
                         sources=ds.sources, occlude=occlude, seed=ds.seed)
+
+
+def trained_clips(checkpoint: Mapping[str, Any]) -> frozenset[str]:
+    """The clips a checkpoint was trained or validated on (its recorded split; empty without)."""
+    split = checkpoint.get('split') or {}
+    return frozenset([*split.get('train', ()), *split.get('val', ())])
 
 
 def constant_baseline(clips: list[ClipPredictions], normalization: Mapping[str, Any]) -> dict[str, Any]:
@@ -114,7 +123,12 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ModelError(f'evaluate: {exc}') from None
     parts = [splits.train, splits.val, splits.test] if args.split == 'all' else [getattr(splits, args.split)]
-    parts = [_with_stats(p, stats, occlude) for p in parts if len(p)]
+    exclude = trained_clips(ckpt) if args.split == 'test' else frozenset()
+    leaked = sorted(c.key for c in splits.test.clips if c.key in exclude) if exclude else []
+    if leaked:
+        log.warning('test clips the checkpoint trained or validated on, left out: %s', ', '.join(leaked))
+    parts = [_with_stats(p, stats, occlude, exclude) for p in parts if len(p)]
+    parts = [p for p in parts if len(p)]
     if not parts:
         hint = _empty_hint(args.split, splits)
         raise ModelError(f'evaluate: the {args.split} split holds no samples{hint}')

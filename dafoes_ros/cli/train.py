@@ -28,7 +28,7 @@ from dafoes_ros.cli.options import (
     split_overrides,
 )
 from dafoes_ros.errors import ModelError
-from dafoes_ros.learning.data import build_datasets
+from dafoes_ros.learning.data import build_datasets, split_record
 from dafoes_ros.learning.models import build_model, describe, list_models, load_checkpoint
 from dafoes_ros.learning.training import LAST_CHECKPOINT, Artifacts, Trainer, init_from_environment, shutdown
 from dafoes_ros.learning.training.experiment import load_experiment, state_layout
@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         if ctx.distributed and not ctx.is_main:
             dist.barrier()  # let the main process fill the frame cache first
         try:
-            train, val, _, stats = build_datasets(exp.data, progress=ctx.is_main and progress.active())
+            train, val, test, stats = build_datasets(exp.data, progress=ctx.is_main and progress.active())
         except ValueError as exc:
             raise ModelError(f'data: {exc}') from None
         if ctx.distributed and ctx.is_main:
@@ -148,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
             if not len(val):
                 log.warning('no validation clip: best.pt is the epoch of lowest training MSE')
         artifacts = Artifacts(normalization=stats.to_dict(), image_pipeline=exp.data.visual.to_dict(),
-                              state_layout=state_layout(exp.data))
+                              state_layout=state_layout(exp.data),
+                              split=split_record(exp.data.split, train, val, test))
         trainer = Trainer(exp.model, exp.train, train, val, out_dir=args.out, artifacts=artifacts,
                           resume=resume, ctx=ctx)
         result = trainer.fit()

@@ -26,7 +26,7 @@ Live inference, the same preprocessing one item at a time::
 """
 
 from dafoes_ros.learning.data.augment import AugmentConfig
-from dafoes_ros.learning.data.builder import DataSplits, build_datasets, load_clips, source_name
+from dafoes_ros.learning.data.builder import DataSplits, build_datasets, load_clips, source_name, split_record
 from dafoes_ros.learning.data.cache import CachedFrames, cache_clip
 from dafoes_ros.learning.data.clip import BadInputError, Clip
 from dafoes_ros.learning.data.config import DataConfig, SourceConfig
@@ -81,4 +81,5 @@ __all__ = [
     'read_dvrk_clip',
     'source_name',
     'split_clips',
+    'split_record',
 ]

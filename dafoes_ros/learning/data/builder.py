@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from dataclasses import replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from tqdm import tqdm
@@ -29,6 +29,12 @@ class DataSplits(NamedTuple):
     val: ForceDataset
     test: ForceDataset
     stats: DatasetStats
+
+
+def split_record(mode: str, train: ForceDataset, val: ForceDataset, test: ForceDataset) -> dict[str, Any]:
+    """The clips of each part (``source/name``), as checkpoints carry them."""
+    return {'mode': mode, **{part: sorted(c.key for c in ds.clips)
+                             for part, ds in (('train', train), ('val', val), ('test', test))}}
 
 
 def source_name(source: SourceConfig) -> str:

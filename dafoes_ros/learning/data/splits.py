@@ -2,7 +2,10 @@
 
 Splits are by clip, so no window and no frame of a test clip is ever trained on.
 
-* random: the held-out clips are the test set (default: one clip per source, by seed).
+* random: the held-out clips are the test set (default: one clip per source, by seed, drawn
+  from a generator of that seed and the source's name alone: a source's test clip does not
+  depend on which other sources are mixed in, so a model trained on one source and
+  evaluated on several is never tested on a clip it trained on).
 * stiffness: in each source, clips of one material (``SourceConfig.train_material``, default
   the first in sorted order) train; the clips of the other materials are the test set.
 * structure: double-layer clips train; single-layer clips are the test set.
@@ -12,6 +15,8 @@ two or more), chosen by seed. Explicitly held-out clips always go to the test se
 """
 
 from __future__ import annotations
+
+import zlib
 
 import numpy as np
 
@@ -67,7 +72,8 @@ def split_clips(clips: list[Clip], mode: str, *, held_out: tuple[str, ...] = (),
             for source in sorted({c.source for c in rest}):
                 own = [c for c in rest if c.source == source]
                 if len(own) > 1:
-                    test.append(own[int(rng.integers(len(own)))])
+                    pick = np.random.default_rng([seed, zlib.crc32(source.encode())])
+                    test.append(own[int(pick.integers(len(own)))])
             rest = [c for c in rest if c not in test]
         pool = rest
     elif mode == 'stiffness':

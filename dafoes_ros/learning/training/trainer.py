@@ -58,6 +58,9 @@ class Artifacts:
     normalization: Mapping[str, Any]
     image_pipeline: Mapping[str, Any]
     state_layout: Mapping[str, Any]
+    #: The clips (``source/name``) of each part of the split: evaluation never tests on a
+    #: clip listed under 'train' or 'val'.
+    split: Mapping[str, Any] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -287,6 +290,8 @@ class Trainer:
                          rng=torch.get_rng_state(),
                          cuda_rng=torch.cuda.get_rng_state(self.ctx.device) if cuda else None)
         a = self.artifacts
+        if a.split is not None:
+            extra['split'] = dict(a.split)
         return make_checkpoint(self.model, normalization=a.normalization, image_pipeline=a.image_pipeline,
                                state_layout=a.state_layout, **extra)
 
