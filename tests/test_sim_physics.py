@@ -15,7 +15,7 @@ from dafoes_ros.sim.physics import (
     surface_sag,
 )
 
-DEPTHS = np.linspace(0.0, 3e-3, 61)
+DEPTHS = np.linspace(0.0, 7e-3, 141)  # to 2.8 tip radii: the large-deformation branch
 STRUCTURES = {
     'E': ('ecoflex_00_30', ''),
     'D': ('dragonskin_20', ''),
@@ -35,15 +35,15 @@ def test_force_grows_strictly_with_depth_in_the_documented_range(name: str) -> N
     forces = np.array([m.normal_force(d) for d in DEPTHS])
     assert forces[0] == 0.0
     assert np.all(np.diff(forces) > 0)
-    # docs/simulated_rig.md: 1 mm gives 4.4 N (Ecoflex) to 12.2 N (DragonSkin) with the paper's moduli.
-    assert 3.0 < m.normal_force(1e-3) < 14.0
+    # docs/simulated_rig.md: 1 mm gives 0.36 N (Ecoflex) to 1.75 N (DragonSkin) with the datasheets' moduli.
+    assert 0.25 < m.normal_force(1e-3) < 2.5
 
 
 def test_stiffer_material_gives_more_force_at_the_same_depth() -> None:
     soft, stiff = model('ecoflex_00_30'), model('dragonskin_20')
     for depth in DEPTHS[1:]:
         ratio = stiff.normal_force(depth) / soft.normal_force(depth)
-        assert ratio == pytest.approx(3.79 / 1.38, rel=0.05)  # Hertz scales with E
+        assert ratio == pytest.approx(49.0 / 10.0, rel=0.05)  # scales with E: 100 % moduli 49 and 10 psi
 
 
 def test_double_layer_lies_between_its_materials_and_moves_towards_the_substrate() -> None:
@@ -52,11 +52,11 @@ def test_double_layer_lies_between_its_materials_and_moves_towards_the_substrate
         model('dragonskin_20'),
         model('ecoflex_00_30', 'dragonskin_20'),
     )
-    for depth in (0.2e-3, 1e-3, 2e-3):
+    for depth in (0.2e-3, 1e-3, 2e-3, 5e-3):
         assert soft.normal_force(depth) < layered.normal_force(depth) < stiff.normal_force(depth)
     # shallow: mostly the stiff top layer; deep: more of the soft substrate
     shallow = layered.normal_force(0.1e-3) / stiff.normal_force(0.1e-3)
-    deep = layered.normal_force(3e-3) / stiff.normal_force(3e-3)
+    deep = layered.normal_force(5e-3) / stiff.normal_force(5e-3)
     assert shallow > deep
     assert gao_weight(1e9, 0.49) == pytest.approx(1.0, abs=1e-6)
     assert gao_weight(0.0, 0.49) == 0.0

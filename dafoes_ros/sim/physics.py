@@ -2,16 +2,34 @@
 
 An analytical model, chosen over a MuJoCo flex body because it is monotone by construction
 and costs microseconds per step (the flex probe needed a fine grid and ran at 0.07x real
-time; see ``docs/simulated_rig.md``). The forceps tip is a rigid sphere of radius ``R``.
+time; see ``docs/simulated_rig.md``). The forceps tip is a rigid spherical-ended cylinder of
+radius ``R`` (the closed jaws): a sphere while ``d <= R``, its cylindrical flanks below.
 
-Normal force, indentation ``d`` below the undeformed top surface:
+Moduli come from the vendor's datasheets, not from the paper's figures (which are tensile
+strengths); see :data:`MATERIALS` for the figures and the conversion.
 
-* Hertz: ``F = 4/3 E* sqrt(R) d^1.5`` with ``E* = E / (1 - nu^2)``;
-* two layers (a top layer of thickness ``t`` on a substrate): Gao's weight function gives an
-  effective modulus ``E = E_sub + (E_top - E_sub) I0(t / a)``, ``a = sqrt(R d)`` the contact
-  radius, so shallow contacts feel the top layer and deep ones the substrate;
+Normal force, indentation ``d`` below the undeformed top surface, ``x = d / R``:
+
+* ``F = E* R^2 f(x) C(chi)`` with ``E* = E / (1 - nu^2)``;
+* ``f(x) = 4/3 x^1.5 (1 - k x)`` for ``x <= 1``: Hertz (``f -> 4/3 x^1.5``, the analytic
+  small-depth limit) times the neo-Hookean large-indentation correction of Zhang et al.
+  (2014), ``k =`` :data:`NEO_HOOKEAN_SOFTENING`;
+* ``x > 1`` (the sphere is buried, the flanks press): the second-order continuation of
+  ``f`` at ``x = 1`` (value, slope and curvature continuous), which tends to ``x^2``: the
+  parabolic deep-indentation regime that finite-element studies of spherical-tipped
+  cylinders on hyperelastic solids report (Shojaeifard & Bacca 2025, Soft Matter); its
+  prefactor here is set by continuity, not fitted, and for ``1 < x < 3`` the local exponent
+  ``d ln F / d ln d`` stays near 1.3 (it is 1.5 for Hertz);
 * finite thickness ``h`` bonded to the table: Dimitriadis' correction
-  ``1 + 1.133 x + 1.283 x^2 + 0.769 x^3 + 0.0975 x^4``, ``x = sqrt(R d) / h``.
+  ``C = 1 + 1.133 chi + 1.283 chi^2 + 0.769 chi^3 + 0.0975 chi^4``, ``chi = sqrt(R d) / h``
+  (Dimitriadis et al. 2002, bonded incompressible layer);
+* two layers (a top layer of thickness ``t`` on a substrate): Gao's weight function gives an
+  effective modulus ``E = E_sub + (E_top - E_sub) I0(t / a)``, ``a = sqrt(R d)``, so shallow
+  contacts feel the top layer and deep ones the substrate.
+
+Validity: ``d`` up to about ``3 R`` (7.5 mm) and ``d / h`` below about 0.5; beyond, the
+layer's compression under the tool (which Dimitriadis' small-depth correction does not see)
+stiffens the real phantom more than this model does.
 
 Tangential force: an elastic stick spring of Mindlin stiffness ``k_t = 8 G* a`` between the
 tip and an anchor point on the surface, capped by Coulomb friction ``mu F``: while sliding,
@@ -59,10 +77,28 @@ class Material:
         return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson)) / (2.0 - self.poisson)
 
 
-#: The paper's two silicones, with the paper's moduli (PAPER.md: 1.38 and 3.79 MPa).
+#: Neo-Hookean small-strain Young's modulus from a datasheet's 100 % modulus (engineering stress
+#: at stretch 2): uniaxial neo-Hookean ``s = mu (lam - lam^-2)`` gives ``mu = s100 / 1.75`` and
+#: ``E = 3 mu = (12/7) s100``. An assumption: silicones are close to neo-Hookean up to 100 %
+#: strain; the secant ``E = s100`` (a softer bound) would give about 1.7x deeper dents.
+NEO_HOOKEAN_E_PER_100_MODULUS = 3.0 / 1.75
+#: One pound per square inch in Pa.
+PSI = 6894.757
+
+
+def from_datasheet(name: str, modulus_100_psi: float, **kwargs: float) -> Material:
+    """A material whose Young's modulus is the neo-Hookean one of its 100 % modulus (psi)."""
+    return Material(name, NEO_HOOKEAN_E_PER_100_MODULUS * modulus_100_psi * PSI, **kwargs)
+
+
+#: The paper's two silicones, moduli from Smooth-On's technical bulletins: Ecoflex 00-30,
+#: 100 % modulus 10 psi (tensile strength 200 psi = 1.38 MPa, the paper's figure);
+#: Dragon Skin 20, 100 % modulus 49 psi (tensile strength 550 psi = 3.79 MPa). Through
+#: :data:`NEO_HOOKEAN_E_PER_100_MODULUS`: E = 118 kPa and 579 kPa, inside the small-strain
+#: moduli reported in the literature (about 0.05-0.13 and 0.3-0.6 MPa).
 MATERIALS: dict[str, Material] = {
-    'ecoflex_00_30': Material('ecoflex_00_30', 1.38e6, friction=0.7),
-    'dragonskin_20': Material('dragonskin_20', 3.79e6, friction=0.5),
+    'ecoflex_00_30': from_datasheet('ecoflex_00_30', 10.0, friction=0.7),
+    'dragonskin_20': from_datasheet('dragonskin_20', 49.0, friction=0.5),
 }
 
 
@@ -161,6 +197,22 @@ def gao_weight(xi: float, poisson: float) -> float:
     )
 
 
+#: ``k`` of the neo-Hookean correction ``1 - k d/R`` of Hertz for a sphere (Zhang et al. 2014).
+NEO_HOOKEAN_SOFTENING = 0.15
+
+
+def indentation_shape(x: float) -> float:
+    """``f(x) = F / (E* R^2)`` of a half-space at ``x = d / R`` (see the module docstring)."""
+    k = NEO_HOOKEAN_SOFTENING
+    if x <= 1.0:
+        return 4.0 / 3.0 * x**1.5 * (1.0 - k * x) if x > 0.0 else 0.0
+    value = 4.0 / 3.0 * (1.0 - k)
+    slope = 4.0 / 3.0 * (1.5 - 2.5 * k)
+    curvature = 4.0 / 3.0 * (0.75 - 3.75 * k)
+    u = x - 1.0
+    return value + slope * u + 0.5 * curvature * u * u
+
+
 def thickness_correction(chi: float) -> float:
     """Dimitriadis' bonded-layer correction of Hertz, ``chi = sqrt(R d) / h``."""
     return 1.0 + 1.133 * chi + 1.283 * chi**2 + 0.769 * chi**3 + 0.0975 * chi**4
@@ -197,8 +249,8 @@ class PhantomModel:
         radius = self.config.tip_radius
         a = self.contact_radius(depth)
         e_star, _ = self._moduli(a)
-        hertz = 4.0 / 3.0 * e_star * math.sqrt(radius) * depth**1.5
-        return hertz * thickness_correction(a / self.config.geometry.thickness)
+        half_space = e_star * radius**2 * indentation_shape(depth / radius)
+        return half_space * thickness_correction(a / self.config.geometry.thickness)
 
     def tangential_stiffness(self, depth: float) -> float:
         """Mindlin stick stiffness ``8 G* a`` (N/m)."""
