@@ -2,8 +2,10 @@
 
 A small ray-cast renderer in NumPy and OpenCV (no GL context needed): everything static
 (table, phantom block, lighting of the flat surfaces, vignetting) is computed once per
-camera; per frame only the pixels around the contact are re-shaded from the Hertz surface
-displacement and the friction stretch of :mod:`dafoes_ros.sim.physics`, then the forceps
+camera; per frame only the pixels around the contact are re-shaded from the surface
+displacement and the friction stretch of :mod:`dafoes_ros.sim.physics` (each pixel's ray
+intersected with the dented surface, so a dent of several mm shows its walls and the parallax
+of its depth), then the forceps
 are drawn as shaded quads. Two visual domains (:data:`DOMAINS`): ``dafoes`` (the D405
 about 10 cm from the phantom, white light, plain silicone, steel forceps) and
 ``dvrk_like`` (an endoscope-like view: farther, steeper, narrower field of view, light at
@@ -30,6 +32,8 @@ Rgb = tuple[float, float, float]
 NEAR_M = 0.02
 #: Darkening at the bottom of the dent (light it cannot reach), scaled by the local sag.
 DENT_OCCLUSION = 0.5
+#: Bisection steps of a ray's hit on the dent (depth / 2^14: well under a micrometre).
+DENT_BISECTIONS = 14
 #: Noise frames kept per renderer.
 NOISE_BANK = 8
 #: Sub-pixel scale of OpenCV's drawing (``shift`` = 4 bits).
@@ -309,9 +313,7 @@ class Renderer:
         if not near.any():
             return image
         xy, ray, view = self._top_xy[near], self._top_ray[near], self._top_view[near]
-        r = np.linalg.norm(xy - centre, axis=1)
-        sag = surface_sag(r, contact.depth, a)
-        xy = xy + sag[:, None] * ray[:, :2] / np.maximum(-ray[:, 2:3], 1e-3)  # parallax of the dent
+        xy = dent_hit(xy, ray, centre, contact.depth, a)
         offset = xy - centre
         r = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
         slope = _sag_slope(r, contact.depth, a)
@@ -369,6 +371,25 @@ class Renderer:
         centre = tuple(round(float(c) * SUBPIXEL) for c in uv[0])
         colour = tuple(float(c) for c in np.clip(rgb * 0.7, 0.0, 1.0))
         cv2.circle(image, centre, round(float(widths[0]) * SUBPIXEL), colour, -1, cv2.LINE_AA, 4)
+
+
+def dent_hit(xy: np.ndarray, ray: np.ndarray, centre: np.ndarray, depth: float, a: float) -> np.ndarray:
+    """Where each pixel's ray meets the dented surface (base-frame x, y, m).
+
+    ``xy`` is where the ray crosses the undeformed top; below it the ray has sunk
+    ``s = t |ray_z|`` after ``t``, the surface ``sag(r(t))``: the hit is the root of
+    ``s - sag``, negative at ``s = 0`` and positive at ``s = depth``, found by bisection (the
+    dent's walls are steeper than a fixed-point iteration can follow at a few mm of depth).
+    """
+    drift = ray[:, :2] / np.maximum(-ray[:, 2:3], 1e-3)  # x, y travelled per metre of descent
+    low, high = np.zeros(len(xy)), np.full(len(xy), depth)
+    for _ in range(DENT_BISECTIONS):
+        mid = 0.5 * (low + high)
+        r = np.linalg.norm(xy + mid[:, None] * drift - centre, axis=1)
+        above = mid < surface_sag(r, depth, a)
+        low, high = np.where(above, mid, low), np.where(above, high, mid)
+    hit: np.ndarray = xy + (0.5 * (low + high))[:, None] * drift
+    return hit
 
 
 def _sag_slope(r: np.ndarray, depth: float, a: float) -> np.ndarray:
