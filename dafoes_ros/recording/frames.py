@@ -149,7 +149,12 @@ SLOTS_PER_PROCESS = 8
 
 
 def _fpng_process(shm_name: str, slot_bytes: int, tasks: Any, done: Any) -> None:
-    """Worker process: encode the frames put in shared-memory slots with fpng, write them."""
+    """Worker process: encode the frames put in shared-memory slots with fpng, write them.
+
+    Forked (no start-up imports); OpenCV runs single-threaded here, so no thread pool state
+    inherited from the parent is used.
+    """
+    cv2.setNumThreads(0)
     shm = SharedMemory(name=shm_name)
     try:
         while (task := tasks.get()) is not None:
