@@ -197,7 +197,9 @@ def gao_weight(xi: float, poisson: float) -> float:
     )
 
 
-#: ``k`` of the neo-Hookean correction ``1 - k d/R`` of Hertz for a sphere (Zhang et al. 2014).
+#: ``k`` of the neo-Hookean correction ``1 - k d/R`` of Hertz for a sphere (Zhang et al. 2014,
+#: Biomech. Model. Mechanobiol.), as cited: not re-derived here. 0 gives plain Hertz (4.3 mm at 4 N
+#: on Ecoflex instead of 5.2 mm).
 NEO_HOOKEAN_SOFTENING = 0.15
 
 
