@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'sim': ('dafoes_ros.cli.sim', 'simulate clips on the simulated rig, record and convert them'),
     'train': ('dafoes_ros.cli.train', 'train a force model (FC, CNN, ViT, RCNN, RViT) on mixed datasets'),
     'evaluate': ('dafoes_ros.cli.evaluate', 'evaluate a checkpoint: RMSE, peak RMSE, rate, plots'),
+    'experiment': ('dafoes_ros.cli.experiment', "the paper's experiment matrix: Table II, Figs. 4-6"),
     'replay': ('dafoes_ros.cli.replay', 'play a recorded bag through the live force estimator node'),
     'bag': ('dafoes_ros.cli.bag', 'inspect and repair bags: info, repair IN --out OUT'),
 }

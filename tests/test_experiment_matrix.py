@@ -1,0 +1,194 @@
+"""``dafoes experiment``: the matrix runner, its tables and figures, resume, the leak regression and
+the reference code's peak error, on tiny synthetic DaFoEs and dVRK data (FC and a tiny RViT, 1 epoch)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from dafoes_ros.cli import experiment as experiment_cli
+from dafoes_ros.cli.main import main
+from dafoes_ros.errors import ModelError
+from dafoes_ros.learning.data.synthetic import SyntheticCamera, write_dafoes_scene, write_dvrk_clip
+from dafoes_ros.learning.evaluation.metrics import peak_rmse
+from dafoes_ros.learning.evaluation.reference_metrics import reference_peak_rmse
+from dafoes_ros.learning.training.matrix import matrix_from_dict
+
+TINY_RVIT = {'vit_patch_size': 8, 'vit_dim': 32, 'vit_depth': 1, 'vit_heads': 2, 'vit_mlp_dim': 64,
+             'feature_dim': 64}
+#: (material, structure) of the four clips of each source
+DAFOES_CLIPS = (('E', 'S'), ('E', 'D'), ('D', 'S'), ('D', 'D'))
+DVRK_CLIPS = (('L', 'D'), ('L', 'D'), ('T', 'D'), ('T', 'D'))
+FRAMES = 40  # long enough for a maximum of the synthetic force within each clip
+
+
+@pytest.fixture(scope='module')
+def sources(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    root = tmp_path_factory.mktemp('matrix_data')
+    for i, (material, structure) in enumerate(DAFOES_CLIPS):
+        write_dafoes_scene(root / 'dafoes' / f'{material}_{structure}_C_{i}', FRAMES,
+                           camera=SyntheticCamera(), seed=i,
+                           metadata={'material': material, 'structure': structure})
+    for i in range(len(DVRK_CLIPS)):
+        write_dvrk_clip(root / 'dvrk', i, FRAMES, seed=10 + i)
+    meta = {str(i): {'material': m, 'structure': s} for i, (m, s) in enumerate(DVRK_CLIPS)}
+    dvrk = {'path': str(root / 'dvrk'), 'format': 'dvrk', 'metadata': meta}
+    return {'root': root, 'sources': {'dvrk': dvrk, 'dafoes': {'path': str(root / 'dafoes')}}}
+
+
+def _config(sources: dict[str, Any], file: Path, **matrix: Any) -> Path:
+    doc = {
+        'seed': 3,
+        'sources': sources['sources'],
+        'matrix': matrix,
+        'evaluation': {'passes': 2, 'peak_distance': 5, 'batch_size': 32},
+        'data': {'visual': {'size': 32, 'crop': 40}, 'cache_dir': str(sources['root'] / 'cache'),
+                 'val_fraction': 0.3},
+        'model': {},
+        'train': {'epochs': 1, 'batch_size': 8, 'num_workers': 0, 'device': 'cpu'},
+    }
+    file.write_text(yaml.safe_dump(doc))
+    return file
+
+
+@pytest.fixture
+def count_trainings(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    trained: list[str] = []
+    real = experiment_cli.train_run
+
+    def counting(config: Path, out: Path, device: str) -> None:
+        trained.append(out.parent.name)
+        real(config, out, device)
+
+    monkeypatch.setattr(experiment_cli, 'train_run', counting)
+    return trained
+
+
+SLICE = {'models': {'fc': {}, 'rvit': TINY_RVIT}, 'data': ['mixed'], 'splits': ['random', 'structure'],
+         'occlusions': ['none', 'FS']}
+NAMES = sorted(f'{m}-mixed-{s}-{o}' for m in ('fc', 'rvit') for s in ('random', 'structure')
+               for o in ('none', 'FS'))
+
+
+def test_matrix_slice_runs_tables_figures_and_resume(sources: dict[str, Any], tmp_path: Path,
+                                                      count_trainings: list[str]) -> None:
+    config = _config(sources, tmp_path / 'matrix.yaml', **SLICE)
+    out = tmp_path / 'out'
+    assert main(['experiment', str(config), '--out', str(out), '--no-progress']) == 0
+    assert sorted(count_trainings) == NAMES
+    assert sorted(p.name for p in (out / 'runs').iterdir()) == NAMES
+    for name in NAMES:
+        run = out / 'runs' / name
+        for file in ('train.yaml', 'evaluate.yaml', 'train/best.pt', 'eval/summary.json', 'eval/result.json'):
+            assert (run / file).is_file(), f'{name}: no {file}'
+        assert not (run / 'eval.partial').exists()
+    # Table II: rows are the training modes, columns data x model, finite numbers
+    rows = list(csv.reader((out / 'table2.csv').open()))
+    assert rows[0] == ['mode', 'mixed/fc', 'mixed/rvit', 'mixed/fc_std', 'mixed/rvit_std']
+    assert [r[0] for r in rows[1:]] == ['Rand', 'FS', 'Struc', 'Struc+FS']
+    for metric in ('peak_rmse', 'rmse', 'mre', 'reference_peak'):
+        for test in ('all', 'dvrk', 'dafoes'):
+            table = list(csv.reader((out / 'tables' / f'{metric}_{test}.csv').open()))
+            assert len(table) == 5 and len(table[1]) == 5
+            values = [float(v) for r in table[1:] for v in r[1:]]
+            if test != 'dvrk':  # dVRK has no single-layer clip: no Struc cells
+                assert all(math.isfinite(v) for v in values), (metric, test, table)
+    dvrk = list(csv.reader((out / 'tables' / 'rmse_dvrk.csv').open()))  # dVRK: no single-layer clip
+    assert [r[0] for r in dvrk[1:] if math.isfinite(float(r[1]))] == ['Rand', 'FS']
+    assert all(float(v) == 0.0 for r in rows[1:] for v in r[3:])  # deterministic models: std 0
+    markdown = (out / 'table2.md').read_text()
+    assert '| mode | Mixed MLP | Mixed RViT |' in markdown and '± 0.00' in markdown
+    assert '\\multicolumn{2}{c|}{\\textbf{Mixed}}' in (out / 'table2.tex').read_text()
+    results = list(csv.DictReader((out / 'results.csv').open()))
+    assert len(results) == 4 * 3 + 4 * 2  # test sets all, dvrk, dafoes; Struc: no dVRK test clip
+    assert {r['clips'] for r in results} <= {'1', '2', '3'}
+    assert {p.name for p in out.glob('fig*.png')} == {'fig4_mixing.png', 'fig5_features.png',
+                                                      'fig6_occlusion.png'}
+    # resume: finished runs are skipped; a killed run (no eval/) restarts from scratch
+    assert main(['experiment', str(config), '--out', str(out)]) == 1  # refused without --resume
+    count_trainings.clear()
+    assert main(['experiment', str(config), '--out', str(out), '--resume']) == 0
+    assert count_trainings == []
+    killed = out / 'runs' / NAMES[0]
+    shutil.rmtree(killed / 'eval')
+    (killed / 'eval.partial').mkdir()
+    assert main(['experiment', str(config), '--out', str(out), '--resume']) == 0
+    assert count_trainings == [NAMES[0]] and (killed / 'eval' / 'summary.json').is_file()
+    assert not (killed / 'eval.partial').exists()
+
+
+def test_no_run_is_evaluated_on_a_clip_it_trained_on_and_runs_are_deterministic(
+        sources: dict[str, Any], tmp_path: Path) -> None:
+    """Cross-domain: trained on one source, tested on both; the leak of issue 13 as a regression test."""
+    config = _config(sources, tmp_path / 'leak.yaml', models=['fc'], data=['dvrk', 'dafoes', 'mixed'],
+                     splits=['random', 'stiffness'], occlusions=['none'])
+    outs = [tmp_path / 'a', tmp_path / 'b']
+    for out in outs:
+        assert main(['experiment', str(config), '--out', str(out), '--no-progress']) == 0
+    test_clips: dict[str, set[str]] = {}
+    for run in sorted((outs[0] / 'runs').iterdir()):
+        result = json.loads((run / 'eval' / 'result.json').read_text())
+        tested, trained = set(result['tested_clips']), set(result['trained_clips'])
+        assert tested and not tested & trained, run.name
+        assert {k.split('/')[0] for k in tested} == {'dvrk', 'dafoes'}, run.name  # both sources tested
+        test_clips.setdefault(result['split'], set()).update(tested)
+        assert set(result['tests']) == {'all', 'dvrk', 'dafoes'}
+    assert len(test_clips['random']) == 2  # one per source, whatever the training data
+    same = (outs[0] / 'table2.csv').read_text() == (outs[1] / 'table2.csv').read_text()
+    assert same  # same seed, same table
+
+
+def test_run_result_refuses_a_leaking_evaluation(sources: dict[str, Any], tmp_path: Path) -> None:
+    config = _config(sources, tmp_path / 'one.yaml', models=['fc'], data=['dvrk'], splits=['random'],
+                     occlusions=['none'])
+    out = tmp_path / 'out'
+    assert main(['experiment', str(config), '--out', str(out), '--no-progress']) == 0
+    matrix = matrix_from_dict(yaml.safe_load(config.read_text()), 'test')
+    spec = matrix.runs()[0]
+    run = out / 'runs' / spec.name
+    result = json.loads((run / 'eval' / 'result.json').read_text())
+    clip = result['trained_clips'][0].split('/')[1]
+    predictions = run / 'eval' / 'predictions.csv'
+    lines = predictions.read_text().splitlines()
+    predictions.write_text('\n'.join([*lines, f'dvrk,{clip},0,0,0,0,0,0,0']) + '\n')
+    with pytest.raises(ModelError, match='tested on clips it trained or validated on'):
+        experiment_cli.run_result(spec, matrix, run / 'train' / 'best.pt', run / 'eval')
+
+
+def test_matrix_file_is_checked(sources: dict[str, Any]) -> None:
+    doc = yaml.safe_load(_config(sources, sources['root'] / 'ok.yaml').read_text())
+    matrix = matrix_from_dict(doc, 'ok.yaml')
+    assert len(matrix.runs()) == 5 * 3 * 3 * 5  # the paper's full matrix by default
+    for bad, message in (({'matrix': {'splits': ['rand']}}, 'matrix.splits'),
+                         ({'data': {**doc['data'], 'split': 'random'}}, 'set by the matrix'),
+                         ({'sources': {'dvrk': doc['sources']['dvrk']}}, 'must name both'),
+                         ({'extra': 1}, 'unknown keys')):
+        with pytest.raises(ModelError, match=message):
+            matrix_from_dict({**doc, **bad}, 'bad.yaml')
+
+
+def test_reference_peak_error_on_a_hand_made_signal() -> None:
+    """Maxima only, mean of per-sample RMSE over x, y, z, normalized by the training std."""
+    n = 100
+    target = np.zeros((n, 3))
+    target[20, 0], target[40, 0], target[60, 0] = 2.0, -1.0, 3.0  # two maxima, one minimum on x
+    pred = target.copy()
+    pred[20, 0] += 0.6
+    pred[60, 0] += 1.2
+    pred[40] += 5.0  # the minimum: ignored by the reference, counted by the paper's definition
+    norm = {'force_mean': [0.5, 0.5, 0.5], 'force_std': [2.0, 2.0, 2.0]}
+    ref = reference_peak_rmse(pred, target, norm, min_distance=10)
+    # per-sample RMSE at the maxima: 0.6 / 2 / sqrt(3) and 1.2 / 2 / sqrt(3); their mean
+    assert ref['x'] == pytest.approx(0.45 / math.sqrt(3))
+    assert ref['overall'] == pytest.approx(0.45 / math.sqrt(3))
+    assert math.isnan(ref['y']) and math.isnan(ref['z'])  # no maximum on a constant axis
+    paper = peak_rmse(pred, target, min_distance=10)
+    assert paper['x'] == pytest.approx(math.sqrt((0.6**2 + 5.0**2 + 1.2**2) / 3))  # maxima and minima, N
