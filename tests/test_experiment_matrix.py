@@ -20,6 +20,7 @@ from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.data.synthetic import SyntheticCamera, write_dafoes_scene, write_dvrk_clip
 from dafoes_ros.learning.evaluation.metrics import peak_rmse
 from dafoes_ros.learning.evaluation.reference_metrics import reference_peak_rmse
+from dafoes_ros.learning.training.experiment import load_experiment
 from dafoes_ros.learning.training.matrix import matrix_from_dict
 
 TINY_RVIT = {'vit_patch_size': 8, 'vit_dim': 32, 'vit_depth': 1, 'vit_heads': 2, 'vit_mlp_dim': 64,
@@ -192,3 +193,20 @@ def test_reference_peak_error_on_a_hand_made_signal() -> None:
     assert math.isnan(ref['y']) and math.isnan(ref['z'])  # no maximum on a constant axis
     paper = peak_rmse(pred, target, min_distance=10)
     assert paper['x'] == pytest.approx(math.sqrt((0.6**2 + 5.0**2 + 1.2**2) / 3))  # maxima and minima, N
+
+
+@pytest.mark.parametrize('name', ['cpu', 'paper'])
+def test_shipped_configs_build_every_run(name: str, tmp_path: Path) -> None:
+    """The CPU and the paper configs: the paper's 105 runs (occlusions under Random), each a valid
+    ``dafoes train`` experiment file."""
+    file = Path(__file__).parents[1] / 'config' / 'experiments' / f'{name}.yaml'
+    matrix = matrix_from_dict(yaml.safe_load(file.read_text()), str(file))
+    runs = matrix.runs()
+    assert len(runs) == 5 * 3 * (3 + 4)
+    assert all(r.occlusion == 'none' or r.split == 'random' for r in runs)
+    for spec in runs:
+        doc = tmp_path / 'train.yaml'
+        doc.write_text(yaml.safe_dump(matrix.train_doc(spec)))
+        exp = load_experiment(doc, {})
+        assert exp.model.name == spec.model and exp.data.split == spec.split
+        assert len(exp.data.sources) == (2 if spec.data == 'mixed' else 1)

@@ -12,6 +12,8 @@ structure} x occlusion {none, FS, RP, RQ, RC}; each axis can be narrowed::
       data: [dvrk, dafoes, mixed]
       splits: [random, stiffness, structure]
       occlusions: [none, FS, RP, RQ, RC]
+      occlusion_splits: [random]     # splits the occlusions run under (default: every split);
+                                     # the paper's design: occlusions under Random only
     evaluation: {passes: 5, peak_distance: 150, batch_size: 64, plots: false}
     data: {visual: {size: 256}}      # DataConfig without sources, split, occlude, seed
     model: {}                        # ModelConfig shared by the models (name from the matrix)
@@ -41,7 +43,7 @@ ROLES = ('dvrk', 'dafoes')
 DATA = ('dvrk', 'dafoes', 'mixed')
 OCCLUSIONS = ('none', *PAPER_GROUPS)
 TOP_KEYS = ('seed', 'sources', 'matrix', 'evaluation', 'data', 'model', 'train')
-AXES = ('models', 'data', 'splits', 'occlusions')
+AXES = ('models', 'data', 'splits', 'occlusions', 'occlusion_splits')
 #: data keys the matrix sets itself, per run
 MATRIX_DATA_KEYS = ('sources', 'split', 'occlude', 'seed')
 
@@ -93,11 +95,13 @@ class Matrix:
     occlusions: tuple[str, ...]
     evaluation: EvaluationSpec
     base: Mapping[str, Mapping[str, Any]]  # data / model / train sections
+    #: Splits under which the occlusions other than 'none' run.
+    occlusion_splits: tuple[str, ...] = SPLIT_MODES
 
     def runs(self) -> list[RunSpec]:
         """Every run, in a fixed order (models, data, splits, occlusions)."""
-        return [RunSpec(*cell) for cell in itertools.product(self.models, self.data, self.splits,
-                                                              self.occlusions)]
+        cells = itertools.product(self.models, self.data, self.splits, self.occlusions)
+        return [RunSpec(*c) for c in cells if c[3] == 'none' or c[2] in self.occlusion_splits]
 
     def source_names(self) -> dict[str, str]:
         """Role -> the source's name in samples and summaries (configured, else folder name)."""
@@ -174,4 +178,5 @@ def matrix_from_dict(doc: Mapping[str, Any], where: str) -> Matrix:
         models={m: dict(v or {}) for m, v in models.items()},
         data=_axis(matrix, 'data', DATA, where), splits=_axis(matrix, 'splits', SPLIT_MODES, where),
         occlusions=_axis(matrix, 'occlusions', OCCLUSIONS, where), evaluation=evaluation, base=base,
+        occlusion_splits=_axis(matrix, 'occlusion_splits', SPLIT_MODES, where),
     )
