@@ -210,3 +210,12 @@ def test_shipped_configs_build_every_run(name: str, tmp_path: Path) -> None:
         exp = load_experiment(doc, {})
         assert exp.model.name == spec.model and exp.data.split == spec.split
         assert len(exp.data.sources) == (2 if spec.data == 'mixed' else 1)
+
+
+def test_shards_split_the_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert experiment_cli._shard('1/3') == (1, 3)
+    with pytest.raises(ModelError, match='expected I/N'):
+        experiment_cli._shard('3/3')
+    monkeypatch.setenv('WORLD_SIZE', '4')
+    monkeypatch.setenv('RANK', '2')
+    assert experiment_cli._shard(None) == (2, 4)  # torchrun: every 4th run from run 2

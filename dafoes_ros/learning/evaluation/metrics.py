@@ -1,6 +1,10 @@
 """Error metrics of the paper (Sec. IV): RMSE, mean relative error, peak RMSE (Table II).
 
 Arrays are [N, 3] forces in newtons, rows in time order within one clip.
+
+:func:`peak_rmse` follows the paper's text. The reference code's peak error (maxima only, mean
+of per-sample RMSE, normalized units) is another figure, named as such:
+:mod:`dafoes_ros.learning.evaluation.reference_metrics`.
 """
 
 from __future__ import annotations
