@@ -1,8 +1,14 @@
 # dafoes experiment config/experiments/cpu.yaml --out runs/cpu [--resume]
 #
 # The paper's matrix (Table II, Figs. 4-6) sized for a 2-core CPU: the five models with small
-# encoders (ResNet18 and a one-block ViT at 32 px), 2 epochs, 15 clips of 10 s per domain.
-# Not yet run end to end: the under-an-hour budget is an estimate, not a measurement.
+# encoders (ResNet18 and a one-block ViT at 32 px), 1 epoch, 2 evaluation passes, 12 clips of
+# 6 s (8 DaFoEs-side, 4 dVRK-side), 105 runs.
+# NOT RUN END TO END: "under an hour" is an estimate (about 50 min plus the simulation) from
+# training times measured on synthetic clips at these model sizes on the 2 shared cores, per
+# training sample and epoch: FC 1.2 ms, CNN 5 ms, ViT 2.6 ms, RViT 14 ms, RCNN 62 ms (the
+# recurrent ResNet dominates: about 34 min of training, 11 min of evaluation, 5 min of start-up).
+# More clips or epochs scale it linearly; give passes: 5 for the paper's 5-pass figures (std 0:
+# the models are deterministic in evaluation).
 #
 # DATA. A dVRK-like second domain (PSM, its own state, grasping; issue 13 item 2) does not exist
 # yet. Until it does, the two "datasets" are the simulated rig's two visual domains
@@ -11,11 +17,13 @@
 # 'dvrk' role below is that stand-in, read as DaFoEs-format scenes; cross-domain numbers measure
 # a camera change, not the paper's change of robot. Generate it (from the repository root):
 #
+#   seed=0
 #   for domain in dafoes dvrk_like; do
 #     for phantom in ecoflex_single dragonskin_single ecoflex_double dragonskin_double; do
 #       [ $domain = dvrk_like ] && [ ${phantom#*_} = single ] && continue  # dVRK: double layer only
-#       dafoes sim --scene config/experiments/scenes/$phantom.yaml --domain $domain --clips 4 \
-#         --seed $(( ${#phantom} * 100 + ${#domain} )) --out data/cpu/$domain/$phantom
+#       dafoes sim --scene config/experiments/scenes/$phantom.yaml --domain $domain --clips 2 \
+#         --seed $seed --out data/cpu/$domain/$phantom
+#       seed=$((seed + 10))
 #     done
 #     mkdir -p data/cpu/$domain/scenes && mv data/cpu/$domain/*/scenes/* data/cpu/$domain/scenes/
 #   done
@@ -39,9 +47,9 @@ matrix:
   splits: [random, stiffness, structure]
   occlusions: [none, FS, RP, RQ, RC]
   occlusion_splits: [random]   # the paper's design: occlusions under the Random split (105 runs)
-evaluation: {passes: 5, peak_distance: 150, batch_size: 64, plots: false, rate_passes: 0}
+evaluation: {passes: 2, peak_distance: 150, batch_size: 64, plots: false, rate_passes: 0}
 data:
   visual: {size: 32}
   val_fraction: 0.1
 model: {}
-train: {epochs: 2, batch_size: 32, num_workers: 0, device: cpu}
+train: {epochs: 1, batch_size: 32, num_workers: 0, device: cpu}
