@@ -7,8 +7,10 @@
 # training times measured on synthetic clips at these model sizes on the 2 shared cores, per
 # training sample and epoch: FC 1.2 ms, CNN 5 ms, ViT 2.6 ms, RViT 14 ms, RCNN 62 ms (the
 # recurrent ResNet dominates: about 34 min of training, 11 min of evaluation, 5 min of start-up).
-# More clips or epochs scale it linearly; give passes: 5 for the paper's 5-pass figures (std 0:
-# the models are deterministic in evaluation).
+# In a later measurement, with another process busy on the same 2 cores, the CNN ran up to 24x
+# slower per sample (cause not isolated); a 6-run slice (FC, CNN x dvrk/dafoes/mixed x Rand) took
+# 4 min on the data below. More clips or epochs scale it linearly; give passes: 5 for the paper's
+# 5-pass figures (std 0: the models are deterministic in evaluation).
 #
 # DATA. A dVRK-like second domain (PSM, its own state, grasping; issue 13 item 2) does not exist
 # yet. Until it does, the two "datasets" are the simulated rig's two visual domains

@@ -242,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
     index, count = _shard(args.shard)
     if not args.tables_only:
         runs = matrix.runs()[index::count]
-        existing = sorted(p.name for p in (out / RUNS_DIR).glob('*')) if (out / RUNS_DIR).is_dir() else []
+        existing = [spec.name for spec in runs if (out / RUNS_DIR / spec.name).exists()]  # this shard's own
         if existing and not args.resume:
             raise ModelError(f'{out / RUNS_DIR} holds runs ({len(existing)}, e.g. {existing[0]}); give '
                              '--resume to skip the finished ones and redo the others, or another --out')
