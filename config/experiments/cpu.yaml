@@ -3,14 +3,11 @@
 # The paper's matrix (Table II, Figs. 4-6) sized for a 2-core CPU: the five models with small
 # encoders (ResNet18 and a one-block ViT at 32 px), 1 epoch, 2 evaluation passes, 12 clips of
 # 6 s (8 DaFoEs-side, 4 dVRK-side), 105 runs.
-# NOT RUN END TO END: "under an hour" is an estimate (about 50 min plus the simulation) from
-# training times measured on synthetic clips at these model sizes on the 2 shared cores, per
-# training sample and epoch: FC 1.2 ms, CNN 5 ms, ViT 2.6 ms, RViT 14 ms, RCNN 62 ms (the
-# recurrent ResNet dominates: about 34 min of training, 11 min of evaluation, 5 min of start-up).
-# In a later measurement, with another process busy on the same 2 cores, the CNN ran up to 24x
-# slower per sample (cause not isolated); a 6-run slice (FC, CNN x dvrk/dafoes/mixed x Rand) took
-# 4 min on the data below. More clips or epochs scale it linearly; give passes: 5 for the paper's
-# 5-pass figures (std 0: the models are deterministic in evaluation).
+# MEASURED: the whole matrix (105 runs) took 7 min 17 s wall (11 min CPU) on the 2-core
+# development VM, otherwise idle, on the data below (generated in about 1 min): far below the
+# hour. More clips or epochs scale it about linearly; give passes: 5 for the paper's 5-pass
+# figures (std 0: the models are deterministic in evaluation). With 1 epoch the models are
+# barely trained: the tables show that the matrix runs, not the paper's claims.
 #
 # DATA. A dVRK-like second domain (PSM, its own state, grasping; issue 13 item 2) does not exist
 # yet. Until it does, the two "datasets" are the simulated rig's two visual domains
