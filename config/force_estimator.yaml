@@ -1,7 +1,7 @@
 # Parameters of `force_estimator` (live force estimation, haptic feedback). Types follow ROS 2.
 force_estimator:
   ros__parameters:
-    checkpoint: models/rvit.pt           # written by `dafoes train`; required
+    checkpoint: models/rvit-mixed.pt     # the shipped R-ViT (models/README.md), or one `dafoes train` wrote
     device: auto                         # auto (cuda when available) | cpu | cuda
     cpu_threads: 1                       # torch CPU threads; more spin idle cores between states (0: torch's default)
     encoder: thread                      # thread: frames encoded on a worker, newest wins | inline (deterministic)

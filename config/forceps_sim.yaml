@@ -4,7 +4,8 @@
 forceps_sim:
   ros__parameters:
     link: /tmp/dafoes_forceps_sim   # '' : no link (the pty name is logged)
-    step_period_s: 0.005            # the board advances this much per timer tick
+    step_period_s: 0.005            # the board advances this much per step
+    realtime_priority: 45           # SCHED_FIFO of its thread under ros2 run, if granted (0: none)
     state_rate_hz: 100.0
     heartbeat_period_s: 0.2
     command_hold_s: 0.5             # a PC COMMAND overrides the handle this long

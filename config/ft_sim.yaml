@@ -9,6 +9,7 @@ ft_sim:
   ros__parameters:
     host: 127.0.0.1
     port: 4008
+    realtime_priority: 45                # SCHED_FIFO of the box's threads under ros2 run, if granted (0: none)
     joint_states_topic: /robot/joint_states
     compensation_file: ''                # '': the three below; a path: that file's, where these are defaults
     gravity: [0.0, 0.0, -9.81]           # robot base frame (m/s^2)

@@ -15,7 +15,15 @@ recorder:
     max_bag_duration_s: 0.0   # seconds of message time per file; 0: no split
     chunk_interval_s: 1.0     # longest time a message waits in memory before reaching disk
     compression: none         # MCAP chunks: none | lz4 (31 % of the size) | zstd (22 %), CRCs either way
-    depth: 100
+    pace_writeback: true      # MCAP: put each chunk on disk as it is written (no pile of dirty pages)
+    # Queues: each topic's subscription depth and writer-queue share is ceil(rate * queue_seconds)
+    # messages, at least `depth`; a full writer queue drops (and counts) the newest message.
+    queue_seconds: 5.0
+    rates_hz: []              # one expected rate per topic; empty: the node's table (200 Hz state and
+                              # force, 30 Hz camera image and info, 1 Hz /tf_static; others: depth)
+    depth: 100                # smallest queue depth of any topic, messages
+    writer_thread: true       # false: the queue is written on the executor (deterministic tests)
+    diagnostics_period_s: 1.0 # /diagnostics: per-topic received/written/dropped/lost; 0: none
     session:
       material: ''            # e.g. ecoflex_00_30, dragonskin_20
       structure: ''           # e.g. single_layer, double_layer

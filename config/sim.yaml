@@ -2,7 +2,7 @@
 # simulated peers' start state, and the rig nodes pointed at those peers. The launch passes this
 # file after each node's own file(s), composed or not; every node reads only its own section.
 # Values repeated from another file are checked equal by tests/test_teleop_launch.py:
-#   elfin_driver elfin.host/port    = elfin_sim host/port           (config/elfin_sim.yaml)
+#   teleop elfin.host/port          = elfin_sim host/port           (config/elfin_sim.yaml)
 #   ft_sensor sensor.host/port      = ft_sim host/port              (config/ft_sim.yaml)
 #   touch_x_sim sender.host/port    = touch_x_bridge server.bind_host/port (config/touch_x_bridge.yaml)
 #   forceps_bridge forceps.port     = forceps_sim link              (config/forceps_sim.yaml)
@@ -14,11 +14,6 @@ elfin_sim:
 ft_sim:
   ros__parameters:
     compensation_file: config/ft_compensation.yaml   # weigh the tool as ft_compensation models it
-elfin_driver:
-  ros__parameters:
-    elfin:
-      host: 127.0.0.1
-      port: 10003
 ft_sensor:
   ros__parameters:
     sensor:
@@ -40,5 +35,9 @@ camera:
       source: sim
 teleop:
   ros__parameters:
+    autostart: true   # configure and activate at start: the simulated rig needs no operator action
+    elfin:
+      host: 127.0.0.1
+      port: 10003
     mapping:
       deadman: true   # the scripted operator holds the grey button while drawing

@@ -1,8 +1,28 @@
-# Parameters of `teleop` (Touch X -> Elfin3, paper Sec. II). Types follow ROS 2: 1.0 for a double.
-# The `tool` section must match the one of config/ft_compensation.yaml.
+# Parameters of `teleop` (Touch X -> Elfin3, paper Sec. II): the rig's servo loop, which owns the
+# Elfin3 link. Types follow ROS 2: 1.0 for a double. The `tool` section must match the one of
+# config/ft_compensation.yaml. A managed node: `ros2 lifecycle set /teleop configure`, then
+# `activate` (or `ros2 run dafoes_ros lifecycle teleop configure activate`); `autostart: true`
+# does both at start (config/sim.yaml sets it for the simulated rig).
 teleop:
   ros__parameters:
-    period_s: 0.005                      # one servo command per 5 ms (200 Hz)
+    autostart: false
+    period_s: 0.005                      # the servo period (200 Hz): the loop's, and StartServo's servoTime
+    loop:
+      priority: 50                       # SCHED_FIFO priority of the loop thread (0: normal scheduling)
+      force_timeout_s: 0.05              # the arm servos only with a compensated force this fresh
+      require_force: true                # false: a rig without the F/T sensor
+      outbox_cycles: 400                 # cycles the executor may lag before outputs are dropped (counted)
+      exchange_timeout_s: 0.0            # longest wait for one controller reply in a cycle (0: 0.35 periods)
+      process: true                      # the loop in a process of its own: no GIL shared with the executor
+    elfin:                               # the Elfin3 controller (Hans remote-command interface)
+      host: 127.0.0.1                    # the controller's address (the simulated one by default)
+      port: 10003
+      robot_id: 0
+      connect_timeout_s: 1.0
+      reply_timeout_s: 0.1               # at configure; in the loop, loop.exchange_timeout_s
+      lookahead_s: 0.05                  # StartServo lookaheadTime (vendor: 0.05-0.2 s)
+      reconnect_initial_s: 0.1
+      reconnect_max_s: 2.0
     mapping:
       scale: 0.5                         # tip displacement per stylus displacement
       leader_to_follower_rpy: [0.0, 0.0, 0.0]   # haptic frame -> robot base frame (rad); calibrate
@@ -50,7 +70,7 @@ teleop:
       sensor_rpy: [0.0, 0.0, 0.0]
     topics:
       haptic_state: /haptic/state
-      joint_states: /robot/joint_states
+      joint_states: /robot/joint_states  # published: the measured joints, every cycle
       force: /force/compensated
       forceps_state: /forceps/state
       servo_command: /robot/servo_command
@@ -59,6 +79,5 @@ teleop:
       forceps_command: /forceps/command
       diagnostics: /diagnostics
       reengage: /teleop/reengage         # std_msgs/Empty: lift a force stop
-      driver_status: elfin3              # diagnostics status of the driver whose refusals are surfaced
       base_frame: elfin_base_link
       diagnostics_period_s: 1.0

@@ -2,6 +2,7 @@
 # to `touch_x_bridge` (config/touch_x_bridge.yaml: server.bind_host, server.port) like the haptic PC.
 touch_x_sim:
   ros__parameters:
+    realtime_priority: 45         # SCHED_FIFO of its streaming thread under ros2 run, if granted (0: none)
     motion: demo                  # demo (looping square), still, or a motion CSV file (looped)
     demo_side_m: 0.04             # side of the demo square (m)
     demo_period_s: 4.0            # one lap (s)

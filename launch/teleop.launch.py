@@ -18,23 +18,39 @@ in those files. Arguments:
     the grey button while drawing). The values it repeats from the peers' files and from
     ``ELFIN3_HOME`` are checked equal by tests/test_teleop_launch.py.
 ``composed`` (default ``true``)
-    ``true``: the rig nodes ``touch_x_bridge``, ``teleop``, ``elfin_driver``, ``ft_sensor``,
-    ``ft_compensation`` and ``forceps_bridge`` run in one process on one executor
-    (``ros2 run dafoes_ros compose NODE ...``, every node's file given to it: each node reads
-    its own ``<node>:`` section), and with ``sim:=true`` the four peers in a second one.
-    ``false``: one process per node. ``camera`` always runs in its own process.
+    ``true``: the rig nodes ``touch_x_bridge``, ``teleop`` (the servo loop, which owns the
+    Elfin3 link), ``ft_sensor``, ``ft_compensation`` and ``forceps_bridge`` run in one process on
+    one executor (``ros2 run dafoes_ros compose NODE ...``, every node's file given to it: each
+    node reads its own ``<node>:`` section). ``false``: one process per node. ``camera`` and,
+    with ``sim:=true``, each simulated peer always run in a process of their own (a peer stands
+    in for a separate machine).
+``realtime_priority`` (default ``40``)
+    ``SCHED_FIFO`` priority of the executor and middleware threads of the composed rig process;
+    ``teleop``'s servo loop asks for its own, higher one (``loop.priority`` of
+    config/teleop.yaml, 50). 0: normal scheduling. Where the OS refuses, the nodes say so and
+    run with normal scheduling (README, "Real time").
+``peer_priority`` (default ``45``)
+    ``sim:=true``: ``SCHED_FIFO`` priority of every thread of each simulated peer's process. A
+    peer stands in for a separate machine, so a CPU hog on this one must not make it answer late
+    (a normal-priority thread holding a peer's GIL while the hog runs would). Below the servo
+    loop's 50, above the rig's executors: the peers are not what is under test.
 ``recorder`` (default ``false``)
-    ``true``: ``recorder`` too, with config/recorder.yaml.
+    ``true``: ``recorder`` too, with config/recorder.yaml, at ``recorder_nice`` (default 0: it
+    must keep up with the rig; it never competes with the servo loop, which is real-time).
 ``estimator`` (default ``false``)
     ``true``: ``force_estimator`` too, with config/force_estimator.yaml and
-    ``checkpoint``: the model file (default: the one that file names).
+    ``checkpoint``: the model file (default: the one that file names, the shipped R-ViT), at
+    ``estimator_nice`` (default 5: the network yields the CPU to the camera and the recorder).
+``fastdds_profile`` (default config/fastdds.xml)
+    The Fast DDS profile of every process (``FASTRTPS_DEFAULT_PROFILES_FILE``); empty: Fast
+    DDS's defaults.
 
 Parameters go to the nodes as parameter files only, never as Python dicts, which launch_ros
 writes under ``/**`` and so would reach every node of a composed process; the one exception
 is ``checkpoint``, given to ``force_estimator`` alone in its own process.
 """
 
-from launch.actions import DeclareLaunchArgument, GroupAction
+from launch.actions import DeclareLaunchArgument, GroupAction, SetEnvironmentVariable
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
@@ -45,18 +61,24 @@ from launch import LaunchDescription
 
 PACKAGE = 'dafoes_ros'
 #: The rig nodes, composed in one process with ``composed:=true`` (``camera`` runs alone).
-RIG = ('touch_x_bridge', 'teleop', 'elfin_driver', 'ft_sensor', 'ft_compensation', 'forceps_bridge')
+#: ``teleop`` owns the Elfin3 link (``elfin_driver`` is the driver for a controller of your own).
+RIG = ('touch_x_bridge', 'teleop', 'ft_sensor', 'ft_compensation', 'forceps_bridge')
 #: The simulated device peers (``sim:=true``), composed in a second process.
 PEERS = ('elfin_sim', 'ft_sim', 'touch_x_sim', 'forceps_sim')
 #: The parameter file of ``sim:=true``, after each node's own.
 SIM = 'sim'
 #: ``force_estimator``'s checkpoint by default: the ``checkpoint`` of config/force_estimator.yaml.
-DEFAULT_CHECKPOINT = 'models/rvit.pt'
+DEFAULT_CHECKPOINT = 'models/rvit-mixed.pt'
+
+
+def _share(*parts: str) -> PathJoinSubstitution:
+    """A file of the package's share directory."""
+    return PathJoinSubstitution([FindPackageShare(PACKAGE), *parts])
 
 
 def _config(name: str) -> PathJoinSubstitution:
     """``config/<name>.yaml`` in the package's share directory."""
-    return PathJoinSubstitution([FindPackageShare(PACKAGE), 'config', f'{name}.yaml'])
+    return _share('config', f'{name}.yaml')
 
 
 def _files(nodes: tuple[str, ...], *, sim: bool) -> list[PathJoinSubstitution]:
@@ -75,12 +97,27 @@ def _single(*, executable: str, sim: bool, condition: object) -> Node:
     )
 
 
-def _compose(nodes: tuple[str, ...], *, sim: bool, condition: object, realtime: bool = False) -> Node:
+def _niced(executable: str, *, parameters: list[object], condition: object) -> Node:
+    """``executable`` alone in its process, niced by the ``<executable>_nice`` argument (``compose``)."""
+    nice = LaunchConfiguration(f'{executable.split("_")[-1]}_nice')
+    return Node(
+        package=PACKAGE,
+        executable='compose',
+        arguments=[executable, '--nice', nice],
+        parameters=parameters,
+        condition=condition,
+        output='screen',
+    )
+
+
+def _compose(
+    nodes: tuple[str, ...], *, sim: bool, condition: object, realtime: str = 'realtime_priority'
+) -> Node:
     """``nodes`` in one process, on one executor (no ``name``: it would rename every node).
 
-    ``realtime``: the process asks for ``SCHED_FIFO`` at the ``realtime_priority`` argument.
+    The process asks for ``SCHED_FIFO`` at the launch argument named ``realtime`` (0: nothing).
     """
-    priority = ['--realtime-priority', LaunchConfiguration('realtime_priority')] if realtime else []
+    priority = ['--realtime-priority', LaunchConfiguration(realtime)]
     return Node(
         package=PACKAGE,
         executable='compose',
@@ -105,9 +142,22 @@ def generate_launch_description() -> LaunchDescription:
             ),
             DeclareLaunchArgument(
                 'realtime_priority',
-                default_value='0',
-                description='SCHED_FIFO priority of the composed rig process (0: normal scheduling)',
+                default_value='40',
+                description='SCHED_FIFO priority of the rig and peer executors (0: normal scheduling)',
             ),
+            DeclareLaunchArgument(
+                'peer_priority',
+                default_value='45',
+                description='SCHED_FIFO priority of each simulated peer process (0: normal scheduling)',
+            ),
+            DeclareLaunchArgument('recorder_nice', default_value='0', description="the recorder's niceness"),
+            DeclareLaunchArgument('estimator_nice', default_value='5', description="the estimator's nice"),
+            DeclareLaunchArgument(
+                'fastdds_profile',
+                default_value=_share('config', 'fastdds.xml'),
+                description='Fast DDS profile of every process (empty: the defaults)',
+            ),
+            SetEnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', LaunchConfiguration('fastdds_profile')),
             DeclareLaunchArgument('recorder', default_value='false', description='true: start the recorder'),
             DeclareLaunchArgument(
                 'estimator', default_value='false', description='true: start force_estimator'
@@ -120,33 +170,37 @@ def generate_launch_description() -> LaunchDescription:
             GroupAction(
                 condition=IfCondition(composed),
                 actions=[
-                    _compose(RIG, sim=False, condition=real_devices, realtime=True),
-                    _compose(RIG, sim=True, condition=simulated, realtime=True),
-                    _compose(PEERS, sim=True, condition=simulated, realtime=True),
+                    _compose(RIG, sim=False, condition=real_devices),
+                    _compose(RIG, sim=True, condition=simulated),
                 ],
             ),
             GroupAction(
                 condition=UnlessCondition(composed),
                 actions=[
                     *(_single(executable=name, sim=False, condition=real_devices) for name in RIG),
-                    *(_single(executable=name, sim=True, condition=simulated) for name in RIG + PEERS),
+                    *(_single(executable=name, sim=True, condition=simulated) for name in RIG),
                 ],
             ),
+            # Each simulated device stands in for a machine of its own: its own process (its own GIL),
+            # composed or not, every thread of it real-time (peer_priority).
+            *(_compose((name,), sim=True, condition=simulated, realtime='peer_priority') for name in PEERS),
             _single(executable='camera', sim=False, condition=real_devices),
             _single(executable='camera', sim=True, condition=simulated),
-            _single(executable='recorder', sim=False, condition=IfCondition(LaunchConfiguration('recorder'))),
+            _niced(
+                'recorder',
+                parameters=[_config('recorder')],
+                condition=IfCondition(LaunchConfiguration('recorder')),
+            ),
             # Alone in its process, so the dict (written under /**) reaches force_estimator only. Not
             # `arguments=['--ros-args', '-p', ...]`: launch_ros puts its --params-file after the
             # arguments, and rcl lets the later one win, so the file's checkpoint would.
-            Node(
-                package=PACKAGE,
-                executable='force_estimator',
+            _niced(
+                'force_estimator',
                 parameters=[
                     _config('force_estimator'),
                     {'checkpoint': ParameterValue(LaunchConfiguration('checkpoint'), value_type=str)},
                 ],
                 condition=IfCondition(LaunchConfiguration('estimator')),
-                output='screen',
             ),
         ]
     )

@@ -11,6 +11,7 @@ colcon installed in ``install/dafoes_ros/lib/dafoes_ros``.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -20,6 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install'
@@ -56,6 +58,7 @@ def ros_environment(domain_id: int) -> dict[str, str]:
         RCUTILS_COLORIZED_OUTPUT='0',
         RCUTILS_CONSOLE_OUTPUT_FORMAT='[{severity}] [{time}] [{name}]: {message}',
         PYTHONUNBUFFERED='1',
+        FASTRTPS_DEFAULT_PROFILES_FILE=str(CONFIG / 'fastdds.xml'),  # as launch/teleop.launch.py
         PATH=f'{Path(sys.executable).parent}:{env.get("PATH", "")}',
     )
     return env
@@ -164,7 +167,7 @@ def wait_for(condition: Callable[[], bool], timeout_s: float, period_s: float = 
 
 
 #: The rig's nodes in the order they start, and the simulated device peers.
-RIG_NODES = ('touch_x_bridge', 'forceps_bridge', 'ft_sensor', 'ft_compensation', 'elfin_driver', 'teleop')
+RIG_NODES = ('touch_x_bridge', 'forceps_bridge', 'ft_sensor', 'ft_compensation', 'teleop')
 PEER_NODES = ('elfin_sim', 'ft_sim', 'touch_x_sim', 'forceps_sim')
 #: Camera pose of the simulated graph: 0.35 m above the home tip, looking down (published on /tf_static).
 SIM_CAMERA_EXTRINSICS = {'xyz': [0.30, 0.0, 0.39], 'quaternion_xyzw': [1.0, 0.0, 0.0, 0.0]}
@@ -216,6 +219,19 @@ def start_group(
     return [graph.start(n, n, params=node_params(n, overlay)) for n in names]
 
 
+#: SCHED_FIFO priority of each simulated peer process (teleop.launch.py's peer_priority default).
+PEER_PRIORITY = 45
+
+
+def start_peers(graph: Graph, overlay: Path | None, *, priority: int = PEER_PRIORITY) -> list[Process]:
+    """Each simulated peer in a process of its own, every thread at ``priority``, as the launch file
+    starts them (a peer stands in for a separate machine)."""
+    return [
+        graph.start(n, 'compose', n, '--realtime-priority', str(priority), params=node_params(n, overlay))
+        for n in PEER_NODES
+    ]
+
+
 def free_port() -> int:
     """A TCP port on loopback that nothing listens on now."""
     import socket
@@ -237,7 +253,7 @@ def sim_overlay(workdir: Path, checkpoint: Path | None, **sections: dict[str, ob
     link = str(workdir / 'forceps_pty')
     overlay: dict[str, dict[str, object]] = {
         'elfin_sim': {'port': elfin},
-        'elfin_driver': {'elfin': {'port': elfin}},
+        'teleop': {'elfin': {'port': elfin}},
         'ft_sim': {'port': ft},
         'ft_sensor': {'sensor': {'host': '127.0.0.1', 'port': ft}},
         'touch_x_bridge': {'server': {'port': haptic}},
@@ -258,3 +274,49 @@ def cpu_seconds(process: Process) -> float:
     """User + system CPU time of ``process`` so far (s), from ``/proc``."""
     fields = Path(f'/proc/{process.popen.pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class LiveProbe:
+    """What ``tests/rosgraph_probe.py`` writing to ``path`` has seen so far (its ``.live.json``)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path.with_suffix('.live.json')
+
+    def snapshot(self) -> dict[str, Any]:
+        """Arrival counts per topic and the last diagnostic values per status name (empty at first)."""
+        try:
+            data: dict[str, Any] = json.loads(self.path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {'arrivals': {}, 'diagnostic_values': {}}
+        return data
+
+    def arrivals(self, topic: str) -> int:
+        """Messages of ``topic`` received so far."""
+        return int(self.snapshot()['arrivals'].get(topic, 0))
+
+    def status(self, name: str) -> dict[str, str]:
+        """The last values of the diagnostic status ``name`` (empty if none arrived)."""
+        values: dict[str, str] = self.snapshot()['diagnostic_values'].get(name, {})
+        return values
+
+
+def cpu_hogs(count: int) -> list[subprocess.Popen[bytes]]:
+    """``count`` processes that each keep one core busy at normal priority (stop with :func:`stop_hogs`)."""
+    return [
+        subprocess.Popen([sys.executable, '-c', 'while True: pass'], start_new_session=True)
+        for _ in range(count)
+    ]
+
+
+def stop_hogs(hogs: Sequence[subprocess.Popen[bytes]]) -> None:
+    """Kill the processes of :func:`cpu_hogs`."""
+    for hog in hogs:
+        hog.kill()
+        hog.wait()
+
+
+def realtime_allowed() -> str | None:
+    """None when this user may ask for ``SCHED_FIFO``, else why not (a child process tries)."""
+    probe = 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))'
+    run = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True)
+    return None if run.returncode == 0 else run.stderr.strip().splitlines()[-1]

@@ -35,6 +35,9 @@ TOPICS = {
     '/camera/color/image_raw': 'sensor_msgs/msg/Image',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
+#: Seconds between two snapshots of what arrived so far (``OUT.live.json``), for tests that await
+#: a condition of the running graph.
+LIVE_PERIOD_S = 0.25
 #: Topics whose values are kept (the rest: arrival and stamp only).
 KEEP = {'/robot/joint_states': 'position', '/robot/servo_command': 'position'}
 #: Topics decoded on arrival (the project's own types, the kept values, diagnostics); the
@@ -55,6 +58,8 @@ class GraphProbe(Node):
         self.stamps: dict[str, list[int]] = {t: [] for t in TOPICS}
         self.values: dict[str, list[list[float]]] = {t: [] for t in (*KEEP, '/haptic/state', '/rig/state')}
         self.diagnostics: dict[str, str] = {}
+        #: The last values of each diagnostic status, by status name.
+        self.diagnostic_values: dict[str, dict[str, str]] = {}
         self.teleop_tracking_mm: list[float] = []
         for topic in chosen:
             msgtype = TOPICS[topic]
@@ -62,6 +67,7 @@ class GraphProbe(Node):
             callback = self._raw(topic) if raw else self._on(topic)
             ctx.create_subscription(msgtype, topic, callback, 100, raw=raw)
         ctx.add_on_shutdown(self.write)
+        ctx.create_timer(LIVE_PERIOD_S, self.write_live)
 
     def _raw(self, topic: str) -> Any:
         def record(data: bytes) -> None:
@@ -77,10 +83,10 @@ class GraphProbe(Node):
             if topic == '/diagnostics':
                 for status in msg.status:
                     self.diagnostics[status.name] = f'{status.level}:{status.message}'
-                    if status.name == 'teleop':
-                        values = {kv.key: kv.value for kv in status.values}
-                        if 'tracking_error_mm' in values:
-                            self.teleop_tracking_mm.append(float(values['tracking_error_mm']))
+                    values = {kv.key: kv.value for kv in status.values}
+                    self.diagnostic_values[status.name] = values
+                    if status.name == 'teleop' and 'tracking_error_mm' in values:
+                        self.teleop_tracking_mm.append(float(values['tracking_error_mm']))
                 return
             self.stamps[topic].append(stamp_to_ns(msg.header.stamp))
             if topic in KEEP:
@@ -94,6 +100,16 @@ class GraphProbe(Node):
 
         return record
 
+    def write_live(self) -> None:
+        """Write the arrival counts and the last diagnostics to ``OUT.live.json`` (atomically)."""
+        live = {
+            'arrivals': {t: len(a) for t, a in self.arrivals.items()},
+            'diagnostic_values': self.diagnostic_values,
+        }
+        tmp = self.out.with_suffix('.live.tmp')
+        tmp.write_text(json.dumps(live))
+        tmp.replace(self.out.with_suffix('.live.json'))
+
     def write(self) -> None:
         """Write what arrived as JSON to the output path."""
         data = {
@@ -102,6 +118,7 @@ class GraphProbe(Node):
             'stamps': self.stamps,
             'values': self.values,
             'diagnostics': self.diagnostics,
+            'diagnostic_values': self.diagnostic_values,
         }
         self.out.write_text(json.dumps(data))
 
@@ -109,9 +126,10 @@ class GraphProbe(Node):
 if __name__ == '__main__':
     import os
 
-    from dafoes_ros.nodes.host.rclpy_host import request_realtime, run_node
+    from dafoes_ros.nodes.host.rclpy_host import run_node
+    from dafoes_ros.realtime.process import realtime_process
 
-    print(request_realtime(int(os.environ.get('DAFOES_PROBE_PRIORITY', '0'))), flush=True)
+    print(realtime_process(int(os.environ.get('DAFOES_PROBE_PRIORITY', '0'))).text, flush=True)
 
     ros = sys.argv.index('--ros-args') if '--ros-args' in sys.argv else len(sys.argv)
     sys.exit(run_node(GraphProbe, [sys.argv[0], *sys.argv[ros:]]))

@@ -12,7 +12,6 @@ import pytest
 from dafoes_ros.devices.common import ConnectionState, DeviceConnectionError, DeviceTimeoutError
 from dafoes_ros.devices.elfin import sim as elfin_sim
 from dafoes_ros.devices.elfin.client import (
-    MAX_VELOCITY_RAD_S,
     ElfinClient,
     ElfinCommandError,
     ElfinConfig,
@@ -21,6 +20,7 @@ from dafoes_ros.devices.elfin.client import (
     ServoPeriodError,
 )
 from dafoes_ros.devices.elfin.sim import ElfinSimConfig, ElfinSimController
+from dafoes_ros.devices.elfin.spec import MAX_VELOCITY_RAD_S
 from dafoes_ros.devices.loopback import LoopbackServer
 
 

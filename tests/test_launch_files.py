@@ -129,6 +129,12 @@ class Node(_Action):
     pass
 
 
+class SetEnvironmentVariable(_Action):
+    def __init__(self, name: str, value: Any, **kwargs: Any) -> None:
+        super().__init__(name, value, **kwargs)
+        self.name, self.value = name, value
+
+
 class LaunchDescription:
     def __init__(self, entities: Sequence[Any] = ()) -> None:
         self.entities = list(entities)
@@ -137,7 +143,9 @@ class LaunchDescription:
 STANDINS: dict[str, Any] = {
     'launch': types.SimpleNamespace(LaunchDescription=LaunchDescription),
     'launch.actions': types.SimpleNamespace(
-        DeclareLaunchArgument=DeclareLaunchArgument, GroupAction=GroupAction
+        DeclareLaunchArgument=DeclareLaunchArgument,
+        GroupAction=GroupAction,
+        SetEnvironmentVariable=SetEnvironmentVariable,
     ),
     'launch.conditions': types.SimpleNamespace(
         IfCondition=_Condition, UnlessCondition=lambda predicate: _Condition(predicate, negate=True)
@@ -207,12 +215,22 @@ def declared_arguments(description: LaunchDescription) -> dict[str, DeclareLaunc
 
 def evaluate(description: LaunchDescription, **given: str) -> list[Process]:
     """The processes ``description`` starts with the launch arguments ``given`` (defaults otherwise)."""
+    return _evaluate(description, given)[0]
+
+
+def environment(description: LaunchDescription, **given: str) -> dict[str, str]:
+    """The environment variables ``description`` sets for its processes with the arguments ``given``."""
+    return _evaluate(description, given)[1]
+
+
+def _evaluate(description: LaunchDescription, given: dict[str, str]) -> tuple[list[Process], dict[str, str]]:
     declared = declared_arguments(description)
     assert set(given) <= set(declared), f'undeclared launch arguments {set(given) - set(declared)}'
     args: dict[str, str] = {}
     for name, action in declared.items():
         args[name] = given[name] if name in given else resolve(action.default, args)
     started: list[Process] = []
+    env: dict[str, str] = {}
 
     def visit(entities: Sequence[Any]) -> None:
         for entity in entities:
@@ -222,11 +240,13 @@ def evaluate(description: LaunchDescription, **given: str) -> list[Process]:
                 visit(entity.actions)
             elif isinstance(entity, Node):
                 started.append(_process(entity, args))
+            elif isinstance(entity, SetEnvironmentVariable):
+                env[entity.name] = resolve(entity.value, args)
             else:
                 raise AssertionError(f'no stand-in evaluates {entity!r}')
 
     visit(description.entities)
-    return started
+    return started, env
 
 
 def _process(node: Node, args: Arguments) -> Process:
@@ -348,7 +368,8 @@ def _check_process(process: Process) -> None:
     if process.executable == COMPOSE:
         assert process.arguments, 'compose names no node'
         assert 'name' not in process.kwargs, 'a name would rename every node of the composed process'
-        assert not process.overrides, 'dict parameters reach every node of a composed process (/**)'
+        # dict parameters reach every node of the process (/**): only for a process of one node
+        assert not process.overrides or len(process.nodes) == 1, 'dict parameters in a composed process'
         assert len(set(process.nodes)) == len(process.nodes), process.arguments
     for node in process.nodes:
         assert node in EXECUTABLES and node != COMPOSE, f'{node} is not a node executable of setup.py'

@@ -47,7 +47,8 @@ def test_nothing_is_lost_on_shutdown(tmp_path: Path) -> None:
     assert topic_counts(messages) == source.published
     assert node.counts() == {**source.published, topics.TF_STATIC: 0}  # no camera pose published here
     assert topic_counts(mcap_messages(bag)) == source.published
-    assert all(row['recorder.dropped'] == 0 for row in host.stats().values())
+    stats = host.stats()
+    assert all(stats[topic]['recorder.dropped'] == 0 for topic in source.published)
     assert all(t == stamp_ns(msg) for _, t, msg in messages)  # received at the host time it was stamped
     info = bag_info(bag)
     assert info['custom_data']['material'] == 'dragonskin_20' and info['custom_data']['position'] == 'P2'
@@ -100,6 +101,9 @@ def test_chosen_topics_and_types(tmp_path: Path) -> None:
         ({'topics': ['/rig/state', '/rig/state']}, 'lists a topic twice'),
         ({'storage': 'rosbag1'}, "node 'recorder': storage must be one of"),
         ({'max_bag_size': 1.5}, "parameter 'max_bag_size' expects integer"),
+        ({'rates_hz': [200.0, 30.0]}, r'rates_hz needs one rate >= 0 per topic \(5\), got \[200.0, 30.0\]'),
+        ({'queue_seconds': 0.0}, 'depth >= 1 and queue_seconds > 0 needed, got 100 and 0.0'),
+        ({'diagnostics_period_s': -1.0}, 'diagnostics_period_s must be >= 0'),
     ],
 )
 def test_bad_parameters_name_node_and_parameter(tmp_path: Path, parameters: dict, message: str) -> None:

@@ -21,27 +21,33 @@ import numpy as np
 import pytest
 import yaml
 
-from dafoes_ros.learning.data import VisualConfig
 from tests.rosgraph import (
-    PEER_NODES,
     RIG_NODES,
     ROOT,
     SIM_CAMERA_EXTRINSICS,
     Graph,
+    LiveProbe,
     Process,
+    cpu_hogs,
     missing_environment,
     node_params,
+    realtime_allowed,
     sim_overlay,
     start_group,
+    start_peers,
+    stop_hogs,
     wait_for,
 )
 from tests.rosgraph_probe import TOPICS as PROBE_TOPICS
 
 pytestmark = pytest.mark.ros_graph
 
-#: SCHED_FIFO priority of the rig and peer processes (teleop.launch.py realtime_priority:=50).
-REALTIME = 50
-#: Seconds the whole graph runs with every device streaming.
+#: SCHED_FIFO priority of the rig and peer executors (teleop.launch.py's realtime_priority default);
+#: teleop's servo loop asks for its own (loop.priority, 50), the peers' serving threads for theirs.
+REALTIME = 40
+#: Niceness of the estimator (teleop.launch.py's estimator_nice default).
+ESTIMATOR_NICE = 5
+#: Seconds the rig servos with the whole graph running (counted by the loop's own cycles).
 RUN_S = 8.0
 #: Topics the default recorder config records (config/recorder.yaml).
 RECORDED = (
@@ -52,17 +58,12 @@ RECORDED = (
     '/tf_static',
 )
 #: What the probe listens to: every topic but the servo command, which therefore stays inside the
-#: composed rig process (its intra-process path, as /ft/raw does), and the image, which then has
-#: the recorder as its only subscriber: a publisher sends nothing before its first subscriber
-#: matched, so the bag must hold exactly what the camera sent.
+#: composed rig process, and the image, which then has the recorder as its only subscriber: a
+#: publisher sends nothing before its first subscriber matched, so the bag must hold exactly what
+#: the camera sent.
 PROBED = tuple(t for t in PROBE_TOPICS if t not in ('/robot/servo_command', '/camera/color/image_raw'))
-#: Dropped servo cycles (controller left online control, servo restarted next cycle) tolerated
-#: in one run: 2 % of the run's cycles. A broken loop drops hundreds; a Python loop on 2 cores
-#: shared by six processes drops a few to a few dozen when the host is busy (measured on one
-#: day: 3, 6, 7, 8, 26, 41 in six runs, the code of a day that had dropped at most 2 included).
-SERVO_FAULTS_ALLOWED = round(0.02 * RUN_S * 200)
-#: Servo stops (no command for the driver's hold timeout) tolerated in one run (see the test).
-SERVO_STOPS_ALLOWED = 1
+#: The model the graph estimates with: the shipped R-ViT (models/README.md).
+SHIPPED_RVIT = ROOT / 'models' / 'rvit-mixed.pt'
 
 
 @pytest.fixture(scope='module')
@@ -74,61 +75,67 @@ def ros_ready() -> None:
         pytest.skip(reason)
 
 
-def rcnn_checkpoint(directory: Path) -> Path:
-    """A small, randomly initialised RCNN checkpoint whose pipeline zooms towards the tool tip:
-    the estimator needs frames (its worker thread) and the calibration (CameraInfo and the
-    latched /tf_static from the camera process)."""
-    sys.path.insert(0, str(ROOT / 'tests'))
-    from tests.test_inference_live import write_checkpoint
-
-    return write_checkpoint(directory, 'rcnn', visual=VisualConfig(crop=200, size=32, zoom=1.5))
-
-
 @pytest.fixture(scope='module')
 def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    """Run the simulated graph once as the launch file does: recorder, estimator, camera alone,
-    the rig and the peers each composed in a real-time process."""
+    """Run the simulated graph once as the launch file does — recorder, shipped R-ViT estimator
+    (niced), camera alone, the rig and the peers each composed at real-time priority — beside one
+    normal-priority CPU hog per core (where the OS grants real-time priority)."""
     work = tmp_path_factory.mktemp('graph')
-    # A quarter of the rig's frame size: the functional checks are the same, and the 2-core
-    # machine keeps the headroom the servo loop needs (full frames: benchmarks/bench_ros_graph.py).
+    refused = realtime_allowed()
+    if refused is not None:
+        print(f'real-time priority refused here ({refused}): the graph runs without the CPU hogs')
+    # A quarter of the rig's frame size: the functional checks are the same, and the bag stays
+    # small (full frames and 5-minute runs: benchmarks/bench_ros_graph.py).
     camera = {'camera': {'width': 320, 'height': 240, 'cx': 159.5, 'cy': 119.5}}
-    overlay = sim_overlay(work, rcnn_checkpoint(work), camera=camera)
+    overlay = sim_overlay(work, SHIPPED_RVIT, camera=camera)
+    probe_out = work / 'probe.json'
+    live = LiveProbe(probe_out)
+    hogs = []
     with Graph(work) as graph:
-        probe = graph.start(
-            'probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'), *PROBED
-        )
+        probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(probe_out), *PROBED)
         recorder = graph.start('recorder', 'recorder', params=node_params('recorder', overlay))
-        (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, realtime_priority=REALTIME)
-        ready = wait_for(lambda: 'recording' in recorder.text(), 60)
-        time.sleep(1.0)  # discovery among the started processes
-        camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
-        peers = start_group(graph, 'peers', PEER_NODES, 'composed', overlay, realtime_priority=REALTIME)
-        servo_start = time.monotonic()
-        # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
-        # latched sample (and the recorder is the camera's first subscriber, so the bag holds
-        # every frame the camera published). The rig still servos for RUN_S in all.
-        time.sleep(1.0)
-        estimator = graph.start(
-            'force_estimator', 'force_estimator', params=node_params('force_estimator', overlay)
-        )
-        ready = ready and wait_for(lambda: 'model from' in estimator.text(), 60)
-        # estimates start once the latched calibration arrived (a busy host can take seconds)
-        calibrated = wait_for(lambda: 'tool-tip zoom on' in estimator.text(), 20)
-        time.sleep(max(3.0, RUN_S - (time.monotonic() - servo_start)))
-        died = graph.dead()
-        status: dict[str, int | None] = {}
-        for p in [*peers, camera]:
-            status[p.name] = graph.stop(p)
-        time.sleep(0.5)  # the last samples reach their subscribers
-        for p in [rig, estimator, recorder, probe]:
-            status[p.name] = graph.stop(p)
+        ready = wait_for(lambda: live.status('recorder') != {}, 60)  # up and discovered
+        hogs = cpu_hogs(os.cpu_count() or 1) if refused is None else []
+        try:
+            (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, realtime_priority=REALTIME)
+            camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
+            peers = start_peers(graph, overlay)  # a process each: they stand in for other machines
+            servoing = wait_for(lambda: live.status('teleop').get('mode') == 'following', 60)
+            # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
+            # latched sample (and the recorder is the camera's first subscriber, so the bag holds
+            # every frame the camera published).
+            estimator = graph.start(
+                'force_estimator',
+                'compose',
+                'force_estimator',
+                '--nice',
+                str(ESTIMATOR_NICE),
+                params=node_params('force_estimator', overlay),
+            )
+            estimating = wait_for(lambda: live.arrivals('/force/estimated') >= 50, 120)
+            def cycles() -> int:
+                return int(live.status('teleop').get('loop_cycles', 0))
+
+            start = cycles()
+            ran = wait_for(lambda: cycles() - start >= RUN_S * 200, 60)
+            died = graph.dead()
+            status: dict[str, int | None] = {}
+            for p in [*peers, camera]:
+                status[p.name] = graph.stop(p)
+            status[estimator.name] = graph.stop(estimator)
+            status[rig.name] = graph.stop(rig)
+        finally:
+            stop_hogs(hogs)
+        status[recorder.name] = graph.stop(recorder)  # last: every message sent is acknowledged first
+        status[probe.name] = graph.stop(probe)
         yield {
             'work': work,
-            'ready': ready and calibrated,
+            'ready': {'recorder': ready, 'servoing': servoing, 'estimating': estimating, 'ran': ran},
+            'hogs': len(hogs),
             'died': died,
             'status': status,
             'processes': {p.name: p for p in graph.processes},
-            'probe': json.loads((work / 'probe.json').read_text()),
+            'probe': json.loads(probe_out.read_text()),
             'bag': work / 'bags' / 'session',
         }
 
@@ -143,7 +150,7 @@ def published(processes: dict[str, Process]) -> dict[str, int]:
 
 
 def test_every_process_ran_and_stopped_cleanly_on_sigint(session: dict[str, Any]) -> None:
-    assert session['ready'], 'the recorder or the estimator did not come up, or no calibration reached it'
+    assert all(session['ready'].values()), session['ready']
     assert session['died'] == []
     assert session['status'] == dict.fromkeys(session['status'], 0)
     for name, process in session['processes'].items():
@@ -167,18 +174,23 @@ def test_the_estimated_force_is_published(session: dict[str, Any]) -> None:
     assert 'encoder thread' in log and 'tool-tip zoom on' in log  # calibrated from another process
 
 
-def test_the_servo_held_online_control(session: dict[str, Any]) -> None:
-    # At most a rare dropped cycle, recovered at once: on 2 shared cores a Python servo loop
-    # misses the controller's 10 ms (2-cycle) deadline now and then, and about one run in five
-    # the rig process stalls once for about 0.34 s after teleop's command went out (an open
-    # finding: the driver then stops servo and restarts on the next command).
-    # benchmarks/bench_ros_graph.py measures the rates; zero is its target.
-    lines = [line for p in session['processes'].values() for line in p.text().splitlines()]
-    stopped = [line for line in lines if 'servo stopped' in line]
-    left = [line for line in lines if 'left online control' in line]
-    assert len(stopped) <= SERVO_STOPS_ALLOWED, stopped
-    assert len(left) <= SERVO_FAULTS_ALLOWED, left
-    assert len(session['probe']['arrivals']['/robot/joint_states']) > 0.25 * RUN_S * 200
+def test_the_servo_loop_never_missed_a_cycle(session: dict[str, Any]) -> None:
+    # Counted where it happens: the controller's own servo timeouts (wall clock between pushes),
+    # the controller's refusals seen by the loop, and the loop's own overruns — all zero, with
+    # the shipped R-ViT estimating, the recorder writing frames and a CPU hog per core.
+    print(f'CPU hogs beside the graph: {session["hogs"]}')
+    values = session['probe']['diagnostic_values']
+    teleop, controller = values['teleop'], values['elfin_sim']
+    print('servo loop:', {k: v for k, v in teleop.items() if k.startswith('loop_')})
+    assert teleop['lifecycle'] == 'active' and teleop['loop_scheduling'].startswith('SCHED_FIFO') == (
+        session['hogs'] > 0
+    )
+    assert int(teleop['loop_cycles']) >= RUN_S * 200
+    assert controller['servo_timeouts'] == '0', controller
+    assert teleop.get('driver_refused', '0') == '0', teleop
+    assert teleop['loop_overruns'] == '0' and teleop['outbox_dropped'] == '0', teleop
+    assert not any(k.startswith('hold_') and k != 'hold_inactive' for k in teleop), teleop
+    assert len(session['probe']['arrivals']['/robot/joint_states']) >= RUN_S * 200
 
 
 def test_the_bag_holds_every_message_published_on_its_topics(session: dict[str, Any]) -> None:
@@ -265,20 +277,26 @@ def test_a_wrong_parameter_file_names_the_parameter_and_the_file(graph: Graph) -
     assert _stopped_probe(graph, probe)['diagnostics'].get('teleop', '').startswith('2:stopped:')
 
 
-def test_a_driver_started_before_its_peer_and_a_restarted_peer_reconnect(graph: Graph) -> None:
+def test_teleop_started_before_its_controller_configures_once_it_is_up_and_reconnects(graph: Graph) -> None:
+    # launch starts every process at once: the autostarting teleop retries configure until the
+    # controller answers, then its Elfin3 I/O thread reconnects a lost link (the loop holds meanwhile).
     overlay = sim_overlay(graph.workdir, None)
-    probe = _diagnostics_probe(graph)
-    driver = graph.start('elfin_driver', 'elfin_driver', params=node_params('elfin_driver', overlay))
-    assert wait_for(lambda: 'connect failed' in driver.text(), 30), driver.text()
+    probe_out = graph.workdir / 'probe.json'
+    live = LiveProbe(probe_out)
+    probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(probe_out), '/diagnostics')
+    assert wait_for(lambda: live.snapshot()['arrivals'] != {}, 30)
+    teleop = graph.start('teleop', 'teleop', params=node_params('teleop', overlay))
+    assert wait_for(lambda: 'configure failed' in live.status('teleop').get('last_error', ''), 30)
+    assert live.status('teleop')['lifecycle'] == 'unconfigured'
     peer = graph.start('elfin_sim', 'elfin_sim', params=node_params('elfin_sim', overlay))
-    assert wait_for(lambda: driver.text().count('elfin3 connected') == 1, 30), driver.text()
+    assert wait_for(lambda: live.status('teleop').get('lifecycle') == 'active', 30), teleop.text()
+    assert wait_for(lambda: live.status('elfin3').get('connects') == '1', 30)
     assert graph.stop(peer) == 0  # the controller goes away ...
-    assert wait_for(lambda: 'connection lost' in driver.text() or 'link lost' in driver.text(), 30), (
-        driver.text()
-    )
+    assert wait_for(lambda: live.status('elfin3').get('state') == 'lost', 30), live.status('elfin3')
     graph.start('elfin_sim_again', 'elfin_sim', params=node_params('elfin_sim', overlay))
-    assert wait_for(lambda: driver.text().count('elfin3 connected') == 2, 30), driver.text()  # ... and back
-    time.sleep(1.5)  # a diagnostics period
+    assert wait_for(lambda: live.status('elfin3').get('connects') == '2', 30), live.status('elfin3')
+    assert wait_for(lambda: live.status('elfin3').get('state') == 'connected', 30)
+    assert live.status('teleop')['lifecycle'] == 'active'
+    assert int(live.status('teleop').get('hold_not_connected', '0')) > 0  # held while the link was down
     assert graph.dead() == ['elfin_sim (exit 0)']
-    diagnostics = _stopped_probe(graph, probe)['diagnostics']
-    assert diagnostics['elfin3'].startswith('0:'), diagnostics
+    assert graph.stop(probe) == 0

@@ -169,6 +169,8 @@ def test_ft_sim_weighs_the_tool_at_the_pose_of_the_joint_states() -> None:
 
 
 PEER_OVERRIDES: dict[str, dict[str, Any]] = {'ft_sim': {'port': 0}, 'touch_x_sim': {}, 'forceps_sim': {}}
+#: What the files set beyond the defaults: real-time priority under ``ros2 run`` (by default none).
+NOT_DEFAULTS = {'realtime_priority'}
 
 
 @pytest.mark.parametrize('cls', [FtSim, TouchXSim, ForcepsSim], ids=lambda c: c.NAME)
@@ -188,9 +190,10 @@ def test_each_peer_loads_its_parameter_file_which_lists_its_defaults(cls: type[N
     with InProcessHost() as host:  # the file holds the defaults
         host.add_node(cls, parameters=overrides)
         defaults = host.contexts[cls.NAME].parameters.values
-        assert {k: v for k, v in defaults.items() if k not in overrides} == {
-            k: v for k, v in from_file.items() if k not in overrides
+        assert {k: v for k, v in defaults.items() if k not in overrides.keys() | NOT_DEFAULTS} == {
+            k: v for k, v in from_file.items() if k not in overrides.keys() | NOT_DEFAULTS
         }
+        assert defaults['realtime_priority'] == 0 and from_file['realtime_priority'] > 0
 
 
 def test_forceps_link_replaces_an_old_link_refuses_a_file_and_goes_on_shutdown(tmp_path: Path) -> None:

@@ -18,6 +18,7 @@ import pytest
 
 from dafoes_ros.core.kinematics import ELFIN3_HOME
 from dafoes_ros.errors import ParameterError
+from dafoes_ros.nodes import compose
 from dafoes_ros.nodes.ft_compensation import FtCompensation
 from dafoes_ros.nodes.ft_sim import FtSim, compensation_tool_model, package_file, tool_model
 from dafoes_ros.nodes.host import InProcessHost
@@ -29,6 +30,7 @@ from tests.test_launch_files import (
     _check_process,
     declared_arguments,
     describe,
+    environment,
     evaluate,
     file_overrides,
     resolve,
@@ -39,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
 SIM_FILE = str(CONFIG / 'sim.yaml')
 
-RIG = ('touch_x_bridge', 'teleop', 'elfin_driver', 'ft_sensor', 'ft_compensation', 'forceps_bridge')
+RIG = ('touch_x_bridge', 'teleop', 'ft_sensor', 'ft_compensation', 'forceps_bridge')
 PEERS = ('elfin_sim', 'ft_sim', 'touch_x_sim', 'forceps_sim')
 SWITCHES = ('sim', 'composed', 'recorder', 'estimator')
 COMBINATIONS = [
@@ -67,12 +69,32 @@ def test_arguments_and_their_defaults() -> None:
     assert defaults == {
         'sim': 'false',
         'composed': 'true',
-        'realtime_priority': '0',
+        'realtime_priority': '40',
+        'peer_priority': '45',
+        'recorder_nice': '0',
+        'estimator_nice': '5',
+        'fastdds_profile': str(CONFIG / 'fastdds.xml'),
         'recorder': 'false',
         'estimator': 'false',
         'checkpoint': load_yaml_overrides(CONFIG / 'force_estimator.yaml', 'force_estimator')['checkpoint'],
     }
+    assert (ROOT / defaults['checkpoint']).is_file()  # the shipped model
     assert [p.nodes for p in _started()] == [RIG, ('camera',)]
+
+
+def test_every_process_gets_the_fast_dds_profile_and_the_priorities() -> None:
+    import xml.etree.ElementTree as ET
+
+    env = environment(_description())
+    assert env == {'FASTRTPS_DEFAULT_PROFILES_FILE': str(CONFIG / 'fastdds.xml')}
+    root = ET.parse(env['FASTRTPS_DEFAULT_PROFILES_FILE']).getroot()  # a well-formed profile
+    assert root.tag.endswith('dds')
+    assert environment(_description(), fastdds_profile='') == {'FASTRTPS_DEFAULT_PROFILES_FILE': ''}
+    started = {p.nodes: p for p in _started(sim='true', recorder='true', estimator='true')}
+    options = {n: compose.parse(p.arguments)[0] for n, p in started.items() if p.executable == COMPOSE}
+    assert options[RIG].realtime_priority == 40
+    assert all(options[(peer,)].realtime_priority == 45 for peer in PEERS)  # a process each
+    assert options[('force_estimator',)].nice == 5 and options[('recorder',)].nice == 0
 
 
 @pytest.mark.parametrize('combination', COMBINATIONS, ids=_id)
@@ -85,11 +107,10 @@ def test_each_combination_starts_every_node_once_from_its_files(combination: dic
     expected |= {'recorder'} if combination['recorder'] == 'true' else set()
     expected |= {'force_estimator'} if combination['estimator'] == 'true' else set()
     assert set(nodes) == expected
-    composed_processes = [p.nodes for p in started if p.executable == COMPOSE]
-    if composed:
-        assert composed_processes == ([RIG, PEERS] if sim else [RIG])
-    else:
-        assert not composed_processes
+    composed_processes = [p.nodes for p in started if p.executable == COMPOSE and len(p.nodes) > 1]
+    assert composed_processes == ([RIG] if composed else [])
+    alone = {p.nodes for p in started if len(p.nodes) == 1}
+    assert {(peer,) for peer in PEERS} <= alone if sim else True  # each peer: a machine of its own
     for process in started:
         _check_process(process)
         own = [str(CONFIG / f'{n}.yaml') for n in process.nodes]
@@ -141,7 +162,7 @@ def _sim_parameters(composed: str) -> dict[str, dict[str, Any]]:
 @pytest.mark.parametrize('composed', ['true', 'false'])
 def test_sim_points_each_client_at_its_peer(composed: str) -> None:
     p = _sim_parameters(composed)
-    elfin, driver, box, sensor = p['elfin_sim'], p['elfin_driver'], p['ft_sim'], p['ft_sensor']
+    elfin, driver, box, sensor = p['elfin_sim'], p['teleop'], p['ft_sim'], p['ft_sensor']
     assert (driver['elfin.host'], driver['elfin.port']) == (elfin['host'], elfin['port'])
     assert (sensor['sensor.host'], sensor['sensor.port']) == (box['host'], box['port'])
     bridge, sender = p['touch_x_bridge'], p['touch_x_sim']
@@ -156,7 +177,7 @@ def test_sim_points_each_client_at_its_peer(composed: str) -> None:
         [float(v) for v in ELFIN3_HOME], abs=1e-9
     )
     assert p['camera']['camera.source'] == 'sim'
-    assert p['teleop']['mapping.deadman'] is True
+    assert p['teleop']['mapping.deadman'] is True and p['teleop']['autostart'] is True
     assert package_file(p['ft_sim']['compensation_file']) == CONFIG / 'ft_compensation.yaml'
 
 

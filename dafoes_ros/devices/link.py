@@ -110,12 +110,19 @@ class Worker:
         self._thread = threading.Thread(target=self._target, args=(self._stop,), name=self.name, daemon=True)
         self._thread.start()
 
-    def stop(self, timeout_s: float = 2.0) -> None:
-        """Set the stop event and join the thread (no-op when stopped)."""
+    def stop(self, timeout_s: float = 2.0) -> bool:
+        """Set the stop event and join the thread (no-op when stopped).
+
+        Returns:
+            False if the thread was still running after ``timeout_s``.
+
+        """
         self._stop.set()
         thread, self._thread = self._thread, None
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=timeout_s)
+            return not thread.is_alive()
+        return True
 
 
 def require_positive_fields(device: str, config: object, names: Iterable[str]) -> None:

@@ -5,7 +5,8 @@ serves one accepted connection until it closes or the server stops. The server b
 127.0.0.1 unless told otherwise; port 0 picks a free port (returned by :meth:`start`).
 Faults: :meth:`drop_connections` (the peer disconnects), :attr:`stalled` (the peer stops
 answering; handlers check it), :meth:`restart` (the peer goes away and comes back on the
-same port).
+same port). With ``realtime_priority`` every thread of the server asks for ``SCHED_FIFO``
+(:mod:`~dafoes_ros.devices.sim_priority`), as a peer standing in for another machine should.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
+from dafoes_ros.devices.sim_priority import request_thread_priority
 from dafoes_ros.errors import DeviceError
 
 #: How often connection handlers wake up to check for stop (seconds).
@@ -30,13 +32,17 @@ class LoopbackServer(ABC):
         host: Address to bind (loopback by default).
         port: Port to bind (0: any free port).
         name: Name for logs and thread names.
+        realtime_priority: ``SCHED_FIFO`` priority each thread asks for (0: none).
 
     """
 
-    def __init__(self, *, host: str = '127.0.0.1', port: int = 0, name: str = 'sim') -> None:
+    def __init__(
+        self, *, host: str = '127.0.0.1', port: int = 0, name: str = 'sim', realtime_priority: int = 0
+    ) -> None:
         self.host = host
         self.port = port
         self.name = name
+        self.realtime_priority = realtime_priority
         self.logger = logging.getLogger(f'dafoes.sim.{name}')
         self.stalled = threading.Event()
         self.accepted = 0
@@ -116,7 +122,11 @@ class LoopbackServer(ABC):
             return len(self._conns)
 
     def _spawn(self, target: Callable[..., object], label: str, *args: object) -> None:
-        thread = threading.Thread(target=target, args=args, name=f'{self.name}-{label}', daemon=True)
+        def run() -> None:
+            request_thread_priority(self.realtime_priority, self.logger)
+            target(*args)
+
+        thread = threading.Thread(target=run, name=f'{self.name}-{label}', daemon=True)
         self._threads.append(thread)
         thread.start()
 

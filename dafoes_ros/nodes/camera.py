@@ -4,6 +4,8 @@ The source is a RealSense (pyrealsense2, when installed), any OpenCV device or v
 or the simulated camera (``camera.source``). Image and CameraInfo share one header, stamped
 with the host clock when the frame was captured. A missed frame publishes nothing (counted);
 a camera that stops delivering is reopened with backoff and reported on ``diagnostics_topic``.
+Under ``ros2 run`` the camera is opened and read (a capture waits for the next frame, up to
+a second for a RealSense) on the node's I/O thread; the executor publishes what was captured.
 
 The calibrated camera pose (``extrinsics.*``), when given, is published once at start on
 ``tf_static_topic`` (latched, as ``static_transform_publisher`` does): ``base_frame`` ->
@@ -12,6 +14,7 @@ The calibrated camera pose (``extrinsics.*``), when given, is published once at 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +33,8 @@ from dafoes_ros.nodes.host.interface import Node, NodeContext
 
 #: Tolerance on the orthonormality of a given rotation and on its homogeneous last row.
 POSE_TOLERANCE = 1e-6
+#: Frames captured and not yet published that the I/O thread keeps (older ones are dropped, counted).
+MAX_FRAMES_BUFFERED = 3
 
 
 @dataclass
@@ -116,7 +121,15 @@ class Camera(Node):
         else:
             tf_pub = ctx.create_publisher('tf2_msgs/msg/TFMessage', cfg.tf_static_topic, 1, latched=True)
             tf_pub.publish(self._static_transform(self.pose))
-        self.device = DeviceRunner(ctx, self.client, cfg, period_s=1.0 / cfg.camera.fps, step=self._grab)
+        self.device = DeviceRunner(
+            ctx,
+            self.client,
+            cfg,
+            period_s=1.0 / cfg.camera.fps,
+            read=self._grab,
+            handle=self._publish,
+            max_buffered=MAX_FRAMES_BUFFERED,
+        )
 
     def _static_transform(self, pose: np.ndarray) -> Any:
         cfg = self.config
@@ -129,15 +142,18 @@ class Camera(Node):
         q.x, q.y, q.z, q.w = (float(v) for v in pose[3:])
         return self.ctx.msg('tf2_msgs/msg/TFMessage', transforms=[tf])
 
-    def _grab(self) -> None:
+    def _grab(self) -> list[Frame]:
+        """The next frame, if one came (the I/O side: a capture may wait for the camera)."""
         frame = self.client.grab()
-        if frame is None:
-            return
-        header = self.ctx.msg(
-            'std_msgs/msg/Header', stamp=ns_to_stamp(frame.stamp_ns), frame_id=self.config.frame_id
-        )
-        self.device.publish(self._image_pub, self._image(frame, header))
-        self.device.publish(self._info_pub, self._info(header))
+        return [] if frame is None else [frame]
+
+    def _publish(self, frames: Sequence[Frame]) -> None:
+        for frame in frames:
+            header = self.ctx.msg(
+                'std_msgs/msg/Header', stamp=ns_to_stamp(frame.stamp_ns), frame_id=self.config.frame_id
+            )
+            self.device.publish(self._image_pub, self._image(frame, header))
+            self.device.publish(self._info_pub, self._info(header))
 
     def _image(self, frame: Frame, header: Any) -> Any:
         height, width = frame.image.shape[:2]

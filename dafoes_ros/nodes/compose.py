@@ -7,9 +7,10 @@ process layout, not a line of node code. Every node reads its own ``<name>:`` se
 the ``--params-file``s. Messages between composed nodes still go through the middleware
 (Fast DDS delivers them within the process), so every topic stays visible to the graph.
 
-The rig uses it for the real-time path (``touch_x_bridge``, ``teleop``, ``elfin_driver``,
-...): one process, one executor thread and no inter-process hops between haptic state,
-IK and servo command.
+The rig uses it for its device nodes (``touch_x_bridge``, ``teleop``, ``ft_sensor``, ...):
+one process, no inter-process hops between haptic state, force and the servo loop
+(``teleop``'s own real-time thread). ``--nice``/``--cpus`` lower a process that must not
+compete with the rig (the launch file runs the estimator and the recorder through it).
 """
 
 from __future__ import annotations
@@ -77,14 +78,37 @@ def parse(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
         type=int,
         default=0,
         metavar='N',
-        help='SCHED_FIFO priority 1-99 for the process if the OS allows it (default: 0, normal scheduling)',
+        help='SCHED_FIFO priority 1-99 of the executor and middleware threads if the OS allows it '
+        "(default: 0, normal scheduling; a node's real-time loop asks for its own)",
+    )
+    parser.add_argument(
+        '--nice', type=int, default=0, metavar='N', help='raise the niceness of the process by N (default: 0)'
+    )
+    parser.add_argument(
+        '--cpus',
+        type=_cpu_list,
+        default=(),
+        metavar='LIST',
+        help='run on these CPUs only, e.g. 1 or 0,1 (default: all)',
     )
     args = parser.parse_args(ours)
     if len(set(args.nodes)) != len(args.nodes):
         parser.error(f'a node is named twice: {args.nodes}')
     if not 0 <= args.realtime_priority <= 99:
         parser.error(f'--realtime-priority must be 0-99, got {args.realtime_priority}')
+    if not 0 <= args.nice <= 19:
+        parser.error(f'--nice must be 0-19, got {args.nice}')
     return args, ros
+
+
+def _cpu_list(text: str) -> tuple[int, ...]:
+    try:
+        cpus = tuple(int(c) for c in text.split(','))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a comma-separated list of CPU numbers: {text!r}') from None
+    if any(c < 0 for c in cpus):
+        raise argparse.ArgumentTypeError(f'CPU numbers are >= 0: {text!r}')
+    return cpus
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -96,5 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(exc, file=sys.stderr)
         return 2
     return run_composed(
-        classes, ['compose', *ros_args], executor=args.executor, realtime_priority=args.realtime_priority
+        classes,
+        ['compose', *ros_args],
+        executor=args.executor,
+        realtime_priority=args.realtime_priority,
+        nice=args.nice,
+        cpus=args.cpus,
     )

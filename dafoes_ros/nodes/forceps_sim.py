@@ -1,7 +1,10 @@
 """``forceps_sim``: the simulated ESP32 forceps controller as a node of the graph, on a pty.
 
 The board (:class:`~dafoes_ros.devices.forceps.sim.SimulatedEsp32`) speaks the real frames
-on a pseudo-terminal and is stepped by a timer every ``step_period_s`` of the host clock.
+on a pseudo-terminal and advances by ``step_period_s`` per step: on the in-process host a
+timer steps it on the host clock (deterministic); under ``ros2 run`` it runs live, as the
+board it stands in for, on a thread of its own stepping on wall time, which asks for
+``SCHED_FIFO`` at ``realtime_priority`` (0: normal scheduling; granted or refused, it is logged).
 The pty's name changes from run to run, so the node makes ``link`` a symbolic link to it
 (default in config/forceps_sim.yaml: ``/tmp/dafoes_forceps_sim``); point
 ``forceps_bridge`` at it with ``forceps.port`` (``transport: serial``), as
@@ -20,7 +23,7 @@ from pathlib import Path
 from dafoes_ros.core.forceps_map import ForcepsMapConfig
 from dafoes_ros.devices.forceps.sim import SimulatedEsp32, squeeze
 from dafoes_ros.errors import ParameterError
-from dafoes_ros.nodes.device_node import require_positive
+from dafoes_ros.nodes.device_node import deterministic_host, require_positive
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 
@@ -31,6 +34,8 @@ class ForcepsSimConfig:
 
     link: str = '/tmp/dafoes_forceps_sim'
     step_period_s: float = 0.005
+    #: ``SCHED_FIFO`` priority of the board's thread under ``ros2 run`` (0: none).
+    realtime_priority: int = 0
     state_rate_hz: float = 100.0
     heartbeat_period_s: float = 0.2
     command_hold_s: float = 0.5
@@ -66,7 +71,10 @@ class ForcepsSim(Node):
         self.link = _make_link(ctx, Path(cfg.link), self.port) if cfg.link else ''
         if self.link:
             ctx.add_on_shutdown(lambda: _remove_link(Path(self.link), self.port))
-        ctx.create_timer(cfg.step_period_s, self._step)
+        if deterministic_host(ctx):
+            ctx.create_timer(cfg.step_period_s, self._step)
+        else:
+            self.board.start(cfg.step_period_s, realtime_priority=cfg.realtime_priority, logger=ctx.logger)
         ctx.logger.info(
             'simulated ESP32 forceps on %s%s', self.port, f' (link {self.link})' if self.link else ''
         )

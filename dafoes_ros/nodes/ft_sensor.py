@@ -7,6 +7,9 @@ publishes each frame received on ``topic`` (default ``/ft/raw``, in the sensor f
 gaps, bad checksums, stalls and reconnects are counted in the diagnostics; while the box is
 unreachable nothing is published (no stale values). The box streams on wall time, so on
 the in-process host run this node with ``realtime=True``; stamps come from the host clock.
+Under ``ros2 run`` the connects and the box's configuration (a reply timeout per setting)
+run on the node's I/O thread (:mod:`~dafoes_ros.nodes.device_node`); the executor only polls
+the connected socket, which never waits, and publishes.
 
 Gravity and tool-mass compensation (paper Eq. 2) is not done here: the ``ft_compensation``
 node consumes ``/ft/raw``. Every sample passes through :meth:`FtSensor.handle_sample`, the

@@ -15,7 +15,10 @@ where one of its own ``gravity``, ``load.*``, ``tool.*`` parameters is set to ot
 default: that value wins (a tool model given outright, as the in-process rig of
 :mod:`~dafoes_ros.nodes.teleop_graph` gives it; ``compensation_file: ''`` makes all three its
 own). Before the first joint state the arm is taken at its zero pose. The box streams on
-wall time: run it with ``realtime=True`` on the in-process host.
+wall time: run it with ``realtime=True`` on the in-process host. It stands in for a separate
+device: under ``ros2 run`` its threads ask for ``SCHED_FIFO`` at ``realtime_priority`` (0:
+normal scheduling; granted or refused, it is logged), so that a loaded machine does not
+bunch or delay its frames.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from dafoes_ros.core.kinematics import ToolConfig, elfin3_model
 from dafoes_ros.devices.sri_ft.sim import FtSimBox, FtSimConfig
 from dafoes_ros.errors import ParameterError
 from dafoes_ros.formats import topics
+from dafoes_ros.nodes.device_node import peer_priority
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 from dafoes_ros.nodes.host.params import ParameterSet, declare_dataclass, merge_overrides
@@ -140,6 +144,8 @@ class FtSimNodeConfig:
 
     host: str = '127.0.0.1'
     port: int = DEFAULT_PORT
+    #: ``SCHED_FIFO`` priority of the box's threads under ``ros2 run`` (0: none).
+    realtime_priority: int = 0
     joint_states_topic: str = topics.ROBOT_JOINT_STATES
     #: ``ft_compensation``'s parameter file (relative: under the package share directory);
     #: when set, its ``gravity``, ``load`` and ``tool`` stand for those of the three below
@@ -204,7 +210,14 @@ class FtSim(Node):
         self.joints_invalid = 0
         #: The noise-free wrench of the tool at the last pose (read by the box's thread).
         self.applied = self._weight(np.zeros(self.robot.n_joints))
-        self.box = FtSimBox(cfg.sim, source=self._source, host=cfg.host, port=cfg.port)
+        self.box = FtSimBox(
+            cfg.sim,
+            source=self._source,
+            host=cfg.host,
+            port=cfg.port,
+            realtime_priority=peer_priority(ctx, cfg.realtime_priority),
+        )
+        self.box.logger = ctx.logger
         self.port = self.box.start()
         ctx.add_on_shutdown(self.box.stop)
         ctx.create_subscription(

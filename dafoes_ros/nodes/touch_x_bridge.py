@@ -8,7 +8,11 @@ poll once on ``state_topic`` (``dafoes_msgs/HapticState``, stamped with the rece
 A stale leader (no STATE for
 ``server.stale_timeout_s``) publishes nothing and reports ERROR, never the old sample again.
 Force feedback from ``feedback_topic`` (``geometry_msgs/WrenchStamped``, force part, N) is
-clamped to ``server.max_force_n`` (counted) and sent to the haptic PC.
+clamped to ``server.max_force_n`` (counted) and sent to the haptic PC. Under ``ros2 run`` the
+listener is opened (``server.peer_host`` resolved, which may wait on DNS) on the node's I/O
+thread (:mod:`~dafoes_ros.nodes.device_node`); the polls and the feedback stay on the executor:
+neither waits (sockets without blocking, feedback queued by
+:meth:`~dafoes_ros.devices.link.TcpLink.queue`, a peer that leaves it unread dropped as stalled).
 """
 
 from __future__ import annotations

@@ -1,9 +1,12 @@
 """``touch_x_sim``: the simulated Touch X as a node of the graph, streaming a motion script.
 
 It connects to ``touch_x_bridge`` at ``sender.host:sender.port`` like the sender of the
-haptic PC and sends one STATE of the script every ``1 / sender.rate_hz`` seconds of the host
-clock (a timer steps :class:`~dafoes_ros.devices.touch_x.sim.SimulatedTouchX`, so on the
-in-process host the script runs on the simulated clock, deterministic). ``motion`` selects
+haptic PC and sends one STATE of the script every ``1 / sender.rate_hz`` seconds. On the
+in-process host a timer steps :class:`~dafoes_ros.devices.touch_x.sim.SimulatedTouchX`, so
+the script runs on the simulated clock, deterministic. Under ``ros2 run`` the device runs
+live, as the haptic PC it stands in for: a thread of its own streams on wall time and asks
+for ``SCHED_FIFO`` at ``realtime_priority`` (0: normal scheduling; granted or refused, it is
+logged), so that a loaded machine does not slow or bunch its samples. ``motion`` selects
 the script:
 
 * ``demo`` — a looping square of ``demo_side_m`` every ``demo_period_s`` in the stylus'
@@ -16,8 +19,9 @@ the script:
 with ``mapping.deadman: true``. The force feedback received is recorded by the device.
 With ``hand.enabled`` the force the device renders acts on the stylus through the operator's
 hand model (:mod:`~dafoes_ros.devices.touch_x.hand`, parameters ``hand.*``): the samples sent
-are the script displaced by the hand's deflection, and each step's rendered force and
-deflection are kept in ``rendered`` (host time, for the simulated rig's measurements).
+are the script displaced by the hand's deflection, and on the in-process host each step's
+rendered force and deflection are kept in ``rendered`` (host time, for the simulated rig's
+measurements).
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from dafoes_ros.devices.touch_x.motion import (
 from dafoes_ros.devices.touch_x.sender import SenderConfig
 from dafoes_ros.devices.touch_x.sim import SimulatedTouchX
 from dafoes_ros.errors import DafoesError, ParameterError
+from dafoes_ros.nodes.device_node import deterministic_host
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 
@@ -53,6 +58,8 @@ class TouchXSimConfig:
     """Parameters of ``touch_x_sim`` (the link settings under ``sender.``)."""
 
     sender: SimSenderConfig = field(default_factory=SimSenderConfig)
+    #: ``SCHED_FIFO`` priority of the streaming thread under ``ros2 run`` (0: none).
+    realtime_priority: int = 0
     motion: str = 'demo'
     demo_side_m: float = 0.04
     demo_period_s: float = 4.0
@@ -98,13 +105,18 @@ class TouchXSim(Node):
         #: Per step with the hand model: what the device rendered and the stylus deflection.
         self.rendered: list[RenderedSample] = []
         ctx.add_on_shutdown(self.leader.stop)
-        ctx.create_timer(1.0 / cfg.sender.rate_hz, self._step)
+        live = not deterministic_host(ctx)
+        if live:
+            self.leader.start(realtime_priority=cfg.realtime_priority, logger=ctx.logger)
+        else:
+            ctx.create_timer(1.0 / cfg.sender.rate_hz, self._step)
         ctx.logger.info(
-            'simulated Touch X (%s) to %s:%d%s',
+            'simulated Touch X (%s) to %s:%d%s, %s',
             cfg.motion,
             cfg.sender.host,
             cfg.sender.port,
             ', rendering on the hand model' if hand else '',
+            'live, wall clock' if live else 'stepped on the host clock',
         )
 
     def _step(self) -> None:

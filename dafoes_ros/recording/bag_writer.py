@@ -10,13 +10,20 @@ file being written, and that one only after its last chunk (see :mod:`.storage`)
 
 Session metadata (:data:`~dafoes_ros.formats.scene.SESSION_KEYS`) goes into
 ``custom_data`` together with the recorder's version and the start time.
+
+A live recorder writes through :class:`QueuedWriter`: a bounded queue per topic that a
+thread of its own writes to the bag, so the subscriptions never wait for the disk, and
+whatever does not fit is counted (``custom_data`` ``recorder.dropped.<topic>``).
 """
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -43,6 +50,8 @@ from dafoes_ros.recording.storage import StorageFile
 #: ``custom_data`` keys the writer adds to the session metadata.
 RECORDER_VERSION_KEY = 'dafoes.recorder_version'
 START_TIME_KEY = 'dafoes.start_time'
+#: Prefix of the ``custom_data`` keys of :meth:`QueuedWriter.custom_data` (``recorder.lost./rig/state``).
+COUNTERS_PREFIX = 'recorder.'
 
 
 @dataclass(frozen=True)
@@ -56,6 +65,8 @@ class BagOptions:
         chunk_interval_s: Longest wall time a message waits in memory before reaching disk.
         compression: MCAP chunk compression: ``none`` (default), ``zstd`` or ``lz4``; chunks
             carry CRCs either way. sqlite3 storage takes ``none`` only.
+        pace_writeback: MCAP: put each chunk on disk as soon as it is written, so dirty pages
+            never pile up (:class:`~dafoes_ros.recording.mcap_storage.WritebackPacer`).
 
     """
 
@@ -64,6 +75,7 @@ class BagOptions:
     max_bag_duration_s: float = 0.0
     chunk_interval_s: float = 1.0
     compression: str = 'none'
+    pace_writeback: bool = False
 
     def __post_init__(self) -> None:
         if self.storage not in STORAGE_SUFFIXES:
@@ -291,6 +303,7 @@ class BagWriter:
             self.options.storage,
             chunk_interval_s=self.options.chunk_interval_s,
             compression=self.options.compression,
+            pace_writeback=self.options.pace_writeback,
             clock=self._clock,
         )
         current.write_session(self.custom_data)
@@ -307,6 +320,239 @@ class BagWriter:
         self._current = None
         info = bag_info(self.options.storage, self.connections, [current.info], self.custom_data)
         self.files.append(current.close(dump_info(info)))
+
+
+@dataclass
+class TopicCounters:
+    """What became of one topic's messages on their way to the bag.
+
+    Attributes:
+        received: Messages offered to the queue (:meth:`QueuedWriter.put`).
+        written: Messages written to the bag.
+        dropped: Messages refused: the topic's queue was full, or writing had stopped.
+        lost: Messages the transport lost before they were received (:meth:`QueuedWriter.count_lost`).
+
+    """
+
+    received: int = 0
+    written: int = 0
+    dropped: int = 0
+    lost: int = 0
+
+
+class QueuedWriter:
+    """Feeds a :class:`BagWriter` through a bounded queue that a thread of its own writes.
+
+    :meth:`put` never waits for the disk: it appends the message to one FIFO holding at
+    most ``capacity[topic]`` messages of each topic, and counts what does not fit as
+    dropped. The writer thread (not a daemon: :meth:`close` joins it) opens the bag, writes
+    the queue in arrival order, puts the pending chunk on disk after ``chunk_interval_s``
+    without messages, and closes the bag: the storage is used by one thread only (sqlite3
+    requires it). With ``thread=False`` the caller's thread does all of it, and nothing is
+    written until :meth:`write_queued` (deterministic, for a simulated clock). At close,
+    everything queued is written and the counters go to the bag's ``custom_data``.
+
+    Args:
+        writer: The bag, not open yet.
+        types: Message type of each topic (one connection each).
+        capacity: Most messages of each topic queued at once.
+        thread: Write on a thread of its own.
+        logger: Where a failure of the writer thread is reported.
+
+    Raises:
+        BagError: ``types`` and ``capacity`` name different topics.
+
+    """
+
+    def __init__(
+        self,
+        writer: BagWriter,
+        types: Mapping[str, str],
+        capacity: Mapping[str, int],
+        *,
+        thread: bool = True,
+        logger: logging.Logger | None = None,
+    ) -> None:
+        if set(types) != set(capacity):
+            raise BagError(
+                f'{writer.path}: topics {sorted(types)} typed, {sorted(capacity)} given a capacity'
+            )
+        self.writer = writer
+        self.counters = {topic: TopicCounters() for topic in types}
+        #: Most messages, and bytes, queued at once so far.
+        self.high_water = 0
+        self.high_water_bytes = 0
+        #: What stopped the writing (every later message is dropped).
+        self.failure: Exception | None = None
+        self._types = dict(types)
+        self._capacity = dict(capacity)
+        self._queued = dict.fromkeys(types, 0)
+        self._items: deque[tuple[str, int, bytes]] = deque()
+        self._bytes = 0
+        self._closing = False
+        self._ready = threading.Condition()
+        self._opened = threading.Event()
+        self._open_error: Exception | None = None
+        self._connections: dict[str, Connection] = {}
+        self._logger = logger or logging.getLogger(__name__)
+        self._thread = (
+            threading.Thread(target=self._run, name=f'bag-writer {writer.path.name}', daemon=False)
+            if thread
+            else None
+        )
+
+    def start(self) -> QueuedWriter:
+        """Open the bag with its connections (on the writer thread, if any) and start writing.
+
+        Raises:
+            BagError: The bag cannot be opened (see :meth:`BagWriter.open`).
+
+        """
+        if self._thread is None:
+            self._open()
+            self._opened.set()
+            return self
+        self._thread.start()
+        self._opened.wait()
+        if self._open_error is not None:
+            self._thread.join()
+            raise self._open_error
+        return self
+
+    def put(self, topic: str, timestamp_ns: int, data: bytes) -> bool:
+        """Queue one message received at ``timestamp_ns``; False when it was dropped instead."""
+        counters = self.counters[topic]
+        counters.received += 1
+        with self._ready:
+            if self._closing or self.failure is not None or self._queued[topic] >= self._capacity[topic]:
+                counters.dropped += 1
+                return False
+            self._items.append((topic, timestamp_ns, data))
+            self._queued[topic] += 1
+            self._bytes += len(data)
+            self.high_water = max(self.high_water, len(self._items))
+            self.high_water_bytes = max(self.high_water_bytes, self._bytes)
+            self._ready.notify()
+        return True
+
+    def count_lost(self, topic: str, count: int) -> None:
+        """Count ``count`` messages of ``topic`` lost before they were received."""
+        self.counters[topic].lost += count
+
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        return {topic: c.written for topic, c in self.counters.items()}
+
+    def losses(self) -> int:
+        """Messages dropped or lost so far, all topics."""
+        return sum(c.dropped + c.lost for c in self.counters.values())
+
+    def custom_data(self) -> dict[str, str]:
+        """The counters as ``custom_data``: ``recorder.<counter>.<topic>`` and the high-water marks."""
+        out = {
+            f'{COUNTERS_PREFIX}{name}.{topic}': str(value)
+            for topic, counters in self.counters.items()
+            for name, value in asdict(counters).items()
+        }
+        out[f'{COUNTERS_PREFIX}queue_high_water'] = str(self.high_water)
+        out[f'{COUNTERS_PREFIX}queue_high_water_bytes'] = str(self.high_water_bytes)
+        return out
+
+    def write_queued(self) -> int:
+        """Write every queued message now; return how many (``thread=False`` only).
+
+        Raises:
+            BagError: The queue has a writer thread (it alone writes).
+
+        """
+        if self._thread is not None:
+            raise BagError(f'{self.writer.path}: the queue is written by its own thread')
+        return self._write_batch()
+
+    def close(self) -> Path:
+        """Write everything queued, close the bag with the counters, stop the thread; return the bag.
+
+        Raises:
+            BagError: Writing failed (the bag is closed as far as it could be).
+
+        """
+        with self._ready:
+            self._closing = True
+            self._ready.notify()
+        if self._thread is None:
+            if self._opened.is_set():  # started
+                self._finish()
+        elif self._thread.is_alive():
+            self._thread.join()
+        if self.failure is not None:
+            raise BagError(f'{self.writer.path}: writing stopped: {self.failure}') from self.failure
+        return self.writer.path
+
+    def _open(self) -> None:
+        self.writer.open()
+        for topic, msgtype in self._types.items():
+            self._connections[topic] = self.writer.add_connection(topic, msgtype)
+
+    def _write_batch(self) -> int:
+        with self._ready:
+            batch, self._items = self._items, deque()
+            self._queued = dict.fromkeys(self._queued, 0)
+            self._bytes = 0
+        count = len(batch)
+        try:
+            while batch:
+                topic, timestamp_ns, data = batch[0]
+                self.writer.write(self._connections[topic], timestamp_ns, data)
+                batch.popleft()
+                self.counters[topic].written += 1
+        finally:
+            with self._ready:
+                for topic, _, _ in batch:  # not written: writing failed
+                    self.counters[topic].dropped += 1
+        return count
+
+    def _finish(self) -> None:
+        """Write what is left (unless writing failed) and close the bag with the counters."""
+        if self.failure is None:
+            try:
+                self._write_batch()
+            except Exception as exc:
+                self.failure = exc
+        with self._ready:
+            for topic, _, _ in self._items:  # left by a failure
+                self.counters[topic].dropped += 1
+            self._items.clear()
+        self.writer.custom_data.update(self.custom_data())
+        try:
+            self.writer.close()
+        except Exception as exc:
+            self.failure = self.failure or exc
+
+    def _run(self) -> None:
+        try:
+            self._open()
+        except Exception as exc:
+            self._open_error = exc
+            return
+        finally:
+            self._opened.set()
+        interval = self.writer.options.chunk_interval_s or None
+        try:
+            while True:
+                with self._ready:
+                    if not self._items and not self._closing:
+                        self._ready.wait(interval)
+                    closing = self._closing
+                if closing:
+                    break
+                if not self._write_batch() and interval:
+                    self.writer.flush()  # idle a whole interval: the pending chunk goes to disk
+        except Exception as exc:  # disk full, I/O error: stop writing, keep counting
+            self.failure = exc
+            self._logger.error('%s: writing stopped, dropping what follows: %s', self.writer.path, exc)
+            with self._ready:
+                self._ready.wait_for(lambda: self._closing)
+        self._finish()
 
 
 def _qos_text(qos: Sequence[Qos]) -> str:

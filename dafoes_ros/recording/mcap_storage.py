@@ -9,13 +9,19 @@ the summary its CRC in the footer, so a reader can tell a damaged file from a go
 
 Chunks are closed here (not by the ``mcap`` writer) at about 1 MiB of records or when
 :meth:`McapFileWriter.flush` is called, so the caller decides when data reaches the OS.
+
+With ``pace_writeback`` each chunk handed to the OS is also put on disk at once
+(:class:`WritebackPacer`), so the file never holds more than about two chunks of dirty pages:
+left to the kernel, a recording of raw camera frames (37 MB/s) piles up dirty pages that
+are then written in bursts that stall every process writing on the machine.
 """
 
 from __future__ import annotations
 
 import ctypes
+import os
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -65,6 +71,68 @@ def keep_chunk_memory() -> bool:
     )
 
 
+_SYNC_FILE_RANGE_WAIT_BEFORE = 1  # <linux/fs.h>
+_SYNC_FILE_RANGE_WRITE = 2
+_SYNC_FILE_RANGE_WAIT_AFTER = 4
+
+
+@cache
+def _sync_file_range() -> Callable[[int, int, int, int], int] | None:
+    """glibc's ``sync_file_range`` (Python's ``os`` lacks it), or None off Linux/glibc."""
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        function = ctypes.CDLL(None, use_errno=True).sync_file_range
+    except (OSError, AttributeError):
+        return None
+    function.argtypes = [ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint]
+    function.restype = ctypes.c_int
+    return cast('Callable[[int, int, int, int], int]', function)
+
+
+class WritebackPacer:
+    """Puts each range of a file on disk as soon as it is written, and drops it from the cache.
+
+    After each :meth:`written`, the new range starts writing to disk (``sync_file_range``
+    ``WRITE``, which does not wait) and the range before it is waited for (``WAIT_BEFORE |
+    WRITE | WAIT_AFTER``) and dropped from the page cache (``POSIX_FADV_DONTNEED``): at most
+    the last two ranges are dirty or cached, and the wait falls on the writing thread only
+    (ctypes releases the GIL). Without ``sync_file_range`` (not Linux) each range is
+    ``fdatasync``-ed instead.
+    """
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+        self._started = 0  # end of the range whose writeback was started
+        self._done = 0  # end of the range known to be on disk
+
+    def written(self, end: int) -> None:
+        """The file now ends at ``end``: start its new range, finish the previous one."""
+        if end <= self._started:
+            return
+        sync = _sync_file_range()
+        if sync is None:
+            os.fdatasync(self._fd)
+            self._drop(0, end)
+            self._done = self._started = end
+            return
+        self._sync(sync, self._started, end - self._started, _SYNC_FILE_RANGE_WRITE)
+        if self._started > self._done:
+            wait = _SYNC_FILE_RANGE_WAIT_BEFORE | _SYNC_FILE_RANGE_WRITE | _SYNC_FILE_RANGE_WAIT_AFTER
+            self._sync(sync, self._done, self._started - self._done, wait)
+            self._drop(self._done, self._started - self._done)
+        self._done, self._started = self._started, end
+
+    def _sync(self, sync: Callable[[int, int, int, int], int], offset: int, size: int, flags: int) -> None:
+        if sync(self._fd, offset, size, flags) != 0:
+            err = ctypes.get_errno()
+            raise OSError(err, f'sync_file_range: {os.strerror(err)}')
+
+    def _drop(self, offset: int, size: int) -> None:
+        if hasattr(os, 'posix_fadvise'):
+            os.posix_fadvise(self._fd, offset, size, os.POSIX_FADV_DONTNEED)
+
+
 def _library() -> str:
     try:
         ours = version('dafoes_ros')
@@ -79,13 +147,14 @@ class McapFileWriter:
     Args:
         path: The file to create.
         compression: ``none``, ``zstd`` or ``lz4`` chunk compression.
+        pace_writeback: Put each chunk on disk once written (:class:`WritebackPacer`).
 
     Raises:
         BagError: Unknown compression, or the file exists already.
 
     """
 
-    def __init__(self, path: Path, compression: str = 'none') -> None:
+    def __init__(self, path: Path, compression: str = 'none', *, pace_writeback: bool = False) -> None:
         if compression not in COMPRESSIONS:
             raise BagError(f'compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}')
         self.path = path
@@ -101,6 +170,7 @@ class McapFileWriter:
             enable_crcs=True,
             enable_data_crcs=True,
         )
+        self._pacer = WritebackPacer(self.bio.fileno()) if pace_writeback else None
         self._writer.start(profile='ros2', library=_library())
         self._schemas: dict[str, int] = {}
         self._channels: dict[int, int] = {}
@@ -151,6 +221,8 @@ class McapFileWriter:
             self.chunks += 1
         self._writer.flush()
         self._pending = 0
+        if self._pacer is not None:
+            self._pacer.written(self.bio.tell())
 
     def close(self, info_text: str) -> None:
         """Write the last chunk, the ``rosbag2`` metadata record, the summary; close the file."""

@@ -9,7 +9,8 @@ time, so a process killed with SIGKILL leaves on disk every message up to its la
 most ``chunk_interval_s`` seconds, or 1 MiB, are lost). Such a bag is readable as it is
 (:class:`~dafoes_ros.recording.bag_reader.BagReader` indexes it in memory) and
 ``dafoes bag repair`` writes a complete copy of it. For sqlite3 the same interval commits the
-open transaction.
+open transaction. With ``pace_writeback`` (MCAP) every chunk is put on disk as soon as it is
+written instead of when the kernel gets to it (see :mod:`.mcap_storage`).
 
 Each file also holds the session metadata (in MCAP, a metadata record ``dafoes_session``
 ahead of the first chunk; in sqlite3, a table of that name), so a killed recording keeps it
@@ -67,6 +68,8 @@ class StorageFile:
         chunk_interval_s: Close the MCAP chunk (commit, for sqlite3) at least this often;
             ``0`` leaves it to the 1 MiB chunk size.
         compression: MCAP chunk compression, ``none``, ``zstd`` or ``lz4`` (sqlite3: ``none``).
+        pace_writeback: MCAP: put each chunk on disk once written; sqlite3 ignores it (its
+            commits are synced by SQLite).
         clock: Monotonic wall clock in seconds (tests inject one).
 
     Raises:
@@ -82,6 +85,7 @@ class StorageFile:
         *,
         chunk_interval_s: float = 1.0,
         compression: str = 'none',
+        pace_writeback: bool = False,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.path = storage_path(folder, stem, storage)
@@ -95,7 +99,7 @@ class StorageFile:
         self.bytes_written = 0
         self._plugin: McapFileWriter | Sqlite3Writer
         if storage == 'mcap':
-            self._plugin = McapFileWriter(self.path, compression)
+            self._plugin = McapFileWriter(self.path, compression, pace_writeback=pace_writeback)
         else:
             target: Any = _Target(folder, stem)  # stands in for the Path the plugin expects
             self._plugin = Sqlite3Writer(target, CompressionMode.NONE)

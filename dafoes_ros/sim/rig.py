@@ -331,6 +331,7 @@ def simulate_clip(
             WaypointMotion([Waypoint(0.0, HapticSample())]),
             teleop_parameters=teleop_params,
             operator_parameters=_hand_parameters(feedback.hand) if feedback else None,
+            require_force=True,
         )
         plant = RigPlant(scene, position, graph.robot.controller, seed)
         script = plan_session(
@@ -401,10 +402,11 @@ def simulate_clip(
 
 
 def _wall_timeouts_file(folder: Path) -> Path:
-    """A parameter file lengthening the driver's wall-clock reply timeout (see :data:`WALL_TIMEOUT_S`)."""
+    """A parameter file lengthening the Elfin3's wall-clock reply timeouts (see :data:`WALL_TIMEOUT_S`)."""
     path = folder / 'sim_rig.yaml'
     path.write_text(
-        f'elfin_driver:\n  ros__parameters:\n    elfin:\n      reply_timeout_s: {WALL_TIMEOUT_S}\n'
+        f'teleop:\n  ros__parameters:\n    elfin:\n      reply_timeout_s: {WALL_TIMEOUT_S}\n'
+        f'    loop:\n      exchange_timeout_s: {WALL_TIMEOUT_S}\n'
     )
     return path
 

@@ -1,6 +1,6 @@
 """Han's Robot Elfin3 with the forceps tool, from the vendor's ``elfin_description`` URDF.
 
-The joint table (origins, limits, velocity limits) is the one of HARDWARE.md; every joint is
+The joint table (origins, limits, velocity limits) is :mod:`dafoes_ros.devices.elfin.spec`'s; every joint is
 revolute about its local z axis. Two fixed frames hang on the flange: the F/T sensor's
 measuring frame and the forceps tip (the model's ``tool`` frame).
 
@@ -18,21 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from dafoes_ros.core.kinematics.chain import JointSpec, RobotModel, placement_xyz_rpy
-
-#: Joint 6 -> flange (m), from the vendor URDF.
-FLANGE_OFFSET_Z = 0.155
-
-#: (origin xyz (m), origin rpy (rad), limit (+- rad), max velocity (rad/s), effort (N m)).
-ELFIN3_JOINTS: tuple[
-    tuple[tuple[float, float, float], tuple[float, float, float], float, float, float], ...
-] = (
-    ((0.0, 0.0, 0.1925), (0.0, 0.0, 0.0), 3.14, 1.57, 104.0),
-    ((0.0, 0.0, 0.0), (1.5708, 0.0, 0.0), 2.35, 1.27, 104.0),
-    ((0.0, 0.266, 0.0), (3.1416, 0.0, 1.5708), 2.61, 1.57, 69.0),
-    ((0.0, 0.0, 0.0), (1.5708, 0.0, 1.5708), 3.14, 1.57, 69.0),
-    ((0.0, 0.0, 0.324), (-1.5708, 0.0, 0.0), 2.56, 1.57, 34.0),
-    ((0.0, 0.0, 0.0), (1.5708, 0.0, 0.0), 3.14, 1.57, 34.0),
-)
+from dafoes_ros.devices.elfin.spec import ELFIN3_JOINTS, FLANGE_OFFSET_Z
 
 #: The home configuration (rad, with the default tool): forceps pointing straight down
 #: (``q5 = pi - q3 + q2``), tip at (0.30, 0.0, 0.04) m in the base frame, elbow up and the

@@ -150,6 +150,10 @@ class TeleopController:
         self.counts['driver_refused'] += 1
         self._resync = True
 
+    def resync(self) -> None:
+        """Start the next command from the measured joints (nothing was sent this cycle)."""
+        self._resync = True
+
     def reengage(self) -> bool:
         """Leave ``stopped``; refused (``reengage_refused``) while the force is still over the limit."""
         if not self._force <= self.config.safety.force_limit_n:

@@ -1,10 +1,13 @@
 """Client of the Elfin3 controller's TCP remote-command interface (port 10003).
 
-One request at a time: a command is sent, then its reply awaited within
-``reply_timeout_s``. A ``Fail`` reply raises :class:`ElfinCommandError` with the
-controller's error code (the link stays up); no reply in time or a broken link marks the
-client ``LOST`` (reconnect with :meth:`reconnect_if_due`). Joint values are radians at
-this API and degrees on the wire; every motion command checks its target (finite, within
+One request at a time: a command is sent, then its reply awaited within ``reply_timeout_s``. A
+``Fail`` reply raises :class:`ElfinCommandError` with the controller's error code (the link
+stays up); no reply in time or a broken link marks the client ``LOST`` (reconnect with
+:meth:`reconnect_if_due`). A request of a real-time cycle waits less (``timeout_s``) and may
+give up without losing the link (``late_ok``): its reply, when it comes, is recognised and
+skipped (counted in ``late_replies``), so replies never shift by a cycle; only
+:data:`LATE_LIMIT` requests unanswered at once mark the client lost. Joint values are radians
+at this API and degrees on the wire; every motion command checks its target (finite, within
 the joint limits) and returns the joints actually sent, in radians.
 """
 
@@ -13,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TypeVar
@@ -24,18 +28,15 @@ from dafoes_ros.devices.common import (
     DeviceTimeoutError,
     TcpLink,
 )
+from dafoes_ros.devices.elfin.spec import JOINT_LIMITS_RAD, JOINT_NAMES
 from dafoes_ros.devices.link import require_positive_fields
 from dafoes_ros.errors import DeviceError, SafetyError
 from dafoes_ros.protocols import elfin as hans
 
 T = TypeVar('T')
 
-#: Joint names of the vendor's elfin3 URDF.
-JOINT_NAMES = tuple(f'elfin_joint{i}' for i in range(1, 7))
-#: Symmetric joint limits (rad), from the vendor URDF.
-JOINT_LIMITS_RAD = (3.14, 2.35, 2.61, 3.14, 2.56, 3.14)
-#: Joint velocity limits (rad/s), from the vendor URDF.
-MAX_VELOCITY_RAD_S = (1.57, 1.27, 1.57, 1.57, 1.57, 1.57)
+#: Requests given up in a row (``late_ok``) before the controller counts as not answering.
+LATE_LIMIT = 4
 
 
 class ElfinError(DeviceError):
@@ -53,6 +54,15 @@ class ElfinCommandError(ElfinError):
 
 class ServoPeriodError(ElfinCommandError):
     """The controller refused the servo period (or lookahead) of ``StartServo``."""
+
+
+class LateReplyError(DeviceTimeoutError):
+    """A motion command went out but its reply did not come in time (the link stays up)."""
+
+    def __init__(self, message: str, sent: tuple[float, ...]) -> None:
+        super().__init__(message)
+        #: The joints that went on the wire (rad).
+        self.sent = sent
 
 
 class ElfinTargetError(SafetyError):
@@ -109,6 +119,10 @@ class ElfinClient(DeviceClient):
             self.counters.inc(name, 0)
         self._link = TcpLink(cfg.host, cfg.port, label='elfin3', connect_timeout_s=cfg.connect_timeout_s)
         self._splitter = hans.MessageSplitter()
+        self._segments: deque[bytes] = deque()  # received, not read yet
+        self._unanswered: dict[str, int] = {}  # requests given up, whose replies are still due
+        for name in ('late_replies', 'given_up'):
+            self.counters.inc(name, 0)
         self.servo_active = False
         self.last_fail: tuple[str, int] | None = None
 
@@ -116,6 +130,8 @@ class ElfinClient(DeviceClient):
     def _open(self) -> None:
         self._link.open()
         self._splitter.clear()
+        self._segments.clear()
+        self._unanswered.clear()
         self.servo_active = False
         self.read_robot_state()  # handshake: the peer must speak the Hans protocol
 
@@ -123,22 +139,37 @@ class ElfinClient(DeviceClient):
         self._link.close()
         self.servo_active = False
 
-    def request(self, name: str, params: Sequence[float | int | str] = ()) -> hans.Reply:
-        """Send one command and return its OK reply.
+    def request(
+        self,
+        name: str,
+        params: Sequence[float | int | str] = (),
+        *,
+        timeout_s: float | None = None,
+        late_ok: bool = False,
+    ) -> hans.Reply:
+        """Send one command and return its OK reply, awaited ``timeout_s`` (default ``reply_timeout_s``).
 
         Raises:
             ElfinCommandError: The controller answered ``Fail`` (carries the error code).
             DeviceConnectionError: The link is down or broke (client marked lost).
-            DeviceTimeoutError: No reply within ``reply_timeout_s`` (client marked lost).
+            DeviceTimeoutError: No reply in time (client marked lost, unless ``late_ok`` and
+                fewer than :data:`LATE_LIMIT` requests in a row were given up).
 
         """
         data = hans.encode_request(name, params, robot_id=self.config.robot_id)
+        timeout = self.config.reply_timeout_s if timeout_s is None else timeout_s
         with self._lock:
             self.counters.inc('requests')
             try:
-                self._link.send(data, timeout_s=self.config.reply_timeout_s)
-                reply = self._await(name)
-            except (DeviceConnectionError, DeviceTimeoutError) as exc:
+                self._link.send(data, timeout_s=timeout)
+                reply = self._await(name, timeout)
+            except DeviceTimeoutError as exc:
+                self._unanswered[name] = self._unanswered.get(name, 0) + 1
+                self.counters.inc('given_up')
+                if not late_ok or sum(self._unanswered.values()) >= LATE_LIMIT:
+                    self.mark_lost(str(exc))
+                raise
+            except DeviceConnectionError as exc:
                 self.mark_lost(str(exc))
                 raise
         if not reply.ok:
@@ -149,19 +180,39 @@ class ElfinClient(DeviceClient):
             raise ElfinCommandError(f'elfin3 {name}: controller replied Fail, error code {code}', name, code)
         return reply
 
-    def _await(self, name: str) -> hans.Reply:
-        timeout = self.config.reply_timeout_s
+    def _await(self, name: str, timeout: float) -> hans.Reply:
         deadline = time.monotonic() + timeout
         while True:
+            while self._segments:
+                reply = self._reply_to(name, self._segments.popleft())
+                if reply is not None:
+                    return reply
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise DeviceTimeoutError(f'elfin3 at {self.address}: no {name} reply within {timeout} s')
-            for segment in self._splitter.feed(self._link.recv(remaining)):
-                try:
-                    return hans.parse_reply(segment, expect=name)
-                except hans.HansProtocolError as exc:
-                    self.counters.inc('bad_messages')
-                    self.logger.warning('elfin3: dropped invalid message while awaiting %s: %s', name, exc)
+            self._segments.extend(self._splitter.feed(self._link.recv(remaining)))
+
+    def _reply_to(self, name: str, segment: bytes) -> hans.Reply | None:
+        """The reply to ``name`` in ``segment``, or None for a late reply (skipped) or garbage (dropped)."""
+        try:
+            reply = hans.parse_reply(segment)
+        except hans.HansProtocolError:
+            reply = None
+        if reply is not None and self._unanswered.get(reply.name, 0) > 0:
+            self._unanswered[reply.name] -= 1  # the reply to a request given up
+            self.counters.inc('late_replies')
+            if not reply.ok:  # a refusal is never lost, late or not
+                self.counters.inc('fail_replies')
+                self.last_fail = (reply.name, int(reply.error_code or 0))
+                if reply.name in ('PushServoJ', 'StartServo'):
+                    self.servo_active = False  # the next push starts servo again
+            return None
+        try:
+            return hans.parse_reply(segment, expect=name)
+        except hans.HansProtocolError as exc:
+            self.counters.inc('bad_messages')
+            self.logger.warning('elfin3: dropped invalid message while awaiting %s: %s', name, exc)
+            return None
 
     # -- commands ----------------------------------------------------------------------
     def check_target(self, joints_rad: Sequence[float]) -> tuple[float, ...]:
@@ -188,14 +239,22 @@ class ElfinClient(DeviceClient):
             raise ElfinTargetError(f'elfin3 target refused: {problem}')
         return tuple(float(q) for q in joints_rad)
 
-    def _joint_command(self, name: str, joints_rad: Sequence[float]) -> tuple[float, ...]:
+    def _joint_command(
+        self, name: str, joints_rad: Sequence[float], timeout_s: float | None = None
+    ) -> tuple[float, ...]:
         target = self.check_target(joints_rad)
         wire_deg = [round(math.degrees(q), hans.DECIMALS) for q in target]
-        self.request(name, wire_deg)
-        return tuple(math.radians(d) for d in wire_deg)
+        sent = tuple(math.radians(d) for d in wire_deg)
+        try:
+            self.request(name, wire_deg, timeout_s=timeout_s, late_ok=timeout_s is not None)
+        except DeviceTimeoutError as exc:
+            if self.connected:  # given up on the reply, not on the link: the command went out
+                raise LateReplyError(str(exc), sent) from None
+            raise
+        return sent
 
-    def _read(self, name: str, decode: Callable[[hans.Reply], T]) -> T:
-        reply = self.request(name)
+    def _read(self, name: str, decode: Callable[[hans.Reply], T], timeout_s: float | None = None) -> T:
+        reply = self.request(name, timeout_s=timeout_s, late_ok=timeout_s is not None)
         try:
             return decode(reply)
         except hans.HansProtocolError as exc:
@@ -211,18 +270,18 @@ class ElfinClient(DeviceClient):
         """
         return self._read('ReadRobotState', hans.robot_state)
 
-    def read_position(self) -> hans.ActualPosition:
+    def read_position(self, *, timeout_s: float | None = None) -> hans.ActualPosition:
         """``ReadActPos``: joints (deg) and flange pose (mm, deg).
 
         Raises:
             ElfinError: The reply is malformed (counted in ``bad_messages``).
 
         """
-        return self._read('ReadActPos', hans.actual_position)
+        return self._read('ReadActPos', hans.actual_position, timeout_s)
 
-    def read_joints_rad(self) -> tuple[float, ...]:
+    def read_joints_rad(self, *, timeout_s: float | None = None) -> tuple[float, ...]:
         """The measured joints in radians."""
-        return tuple(math.radians(d) for d in self.read_position().joints_deg)
+        return tuple(math.radians(d) for d in self.read_position(timeout_s=timeout_s).joints_deg)
 
     def move_j(self, joints_rad: Sequence[float]) -> tuple[float, ...]:
         """``MoveJ`` to ``joints_rad`` (leaves servo mode); return the joints sent (rad)."""
@@ -230,7 +289,7 @@ class ElfinClient(DeviceClient):
         self.servo_active = False
         return sent
 
-    def start_servo(self) -> None:
+    def start_servo(self, *, timeout_s: float | None = None) -> None:
         """``StartServo`` with the configured period and lookahead.
 
         Raises:
@@ -241,7 +300,12 @@ class ElfinClient(DeviceClient):
         if not (math.isfinite(cfg.servo_period_s) and cfg.servo_period_s > 0):
             raise ServoPeriodError(f'servo_period_s must be > 0, got {cfg.servo_period_s}', 'StartServo', 0)
         try:
-            self.request('StartServo', [cfg.servo_period_s, cfg.lookahead_s])
+            self.request(
+                'StartServo',
+                [cfg.servo_period_s, cfg.lookahead_s],
+                timeout_s=timeout_s,
+                late_ok=timeout_s is not None,
+            )
         except ElfinCommandError as exc:
             raise ServoPeriodError(
                 f'elfin3 refused servo_period_s={cfg.servo_period_s} s with lookahead_s={cfg.lookahead_s} s '
@@ -251,7 +315,9 @@ class ElfinClient(DeviceClient):
             ) from None
         self.servo_active = True
 
-    def push_servo_j(self, joints_rad: Sequence[float]) -> tuple[float, ...]:
+    def push_servo_j(
+        self, joints_rad: Sequence[float], *, timeout_s: float | None = None
+    ) -> tuple[float, ...]:
         """``PushServoJ`` one target; return the joints sent (rad).
 
         Raises:
@@ -263,7 +329,7 @@ class ElfinClient(DeviceClient):
         if not self.servo_active:
             raise ElfinError('elfin3: PushServoJ before StartServo')
         try:
-            sent = self._joint_command('PushServoJ', joints_rad)
+            sent = self._joint_command('PushServoJ', joints_rad, timeout_s)
         except ElfinCommandError:
             self.servo_active = False
             raise

@@ -5,13 +5,15 @@ The client opens :attr:`SimulatedEsp32.port` (the pty's slave side) exactly as i
 with :mod:`dafoes_ros.core.forceps_map` (as the firmware does), or follows a PC COMMAND for
 ``command_hold_s`` after it arrives; it sends STATE at ``state_rate_hz`` and HEARTBEAT every
 ``heartbeat_period_s``, and boots with a HEARTBEAT. Deterministic :meth:`step` or a
-wall-time thread (:meth:`start`). Faults: :meth:`pause` (stall), :meth:`send_raw`
+wall-time thread (:meth:`start`, which may ask for ``SCHED_FIFO``: the board is another
+machine, :mod:`~dafoes_ros.devices.sim_priority`). Faults: :meth:`pause` (stall), :meth:`send_raw`
 (garbage), :meth:`restart` (reboot: uptime and sequence from 0), :meth:`unplug` (the pty
 goes away).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import select
@@ -22,8 +24,11 @@ from collections.abc import Callable
 
 from dafoes_ros.core.forceps_map import ForcepsMapConfig, grasp_to_motor, pressure_to_grasp
 from dafoes_ros.devices.link import Worker
+from dafoes_ros.devices.sim_priority import request_thread_priority
 from dafoes_ros.errors import DeviceError
 from dafoes_ros.protocols import forceps as proto
+
+_LOG = logging.getLogger('dafoes.sim.esp32')
 
 
 def squeeze(period_s: float = 2.0) -> Callable[[float], float]:
@@ -152,12 +157,22 @@ class SimulatedEsp32:
         self.send_raw(proto.encode(msg))
 
     # -- wall-time mode ----------------------------------------------------------------
-    def start(self, period_s: float = 0.005) -> None:
-        """Step in a background thread every ``period_s`` of wall time."""
+    def start(
+        self, period_s: float = 0.005, *, realtime_priority: int = 0, logger: logging.Logger | None = None
+    ) -> None:
+        """Step in a background thread every ``period_s`` of wall time.
+
+        Args:
+            period_s: Wall time between steps.
+            realtime_priority: ``SCHED_FIFO`` priority the thread asks for (0: none).
+            logger: Where the thread says whether it got it.
+
+        """
         if self._worker is not None:
             return
 
         def loop(stop: threading.Event) -> None:
+            request_thread_priority(realtime_priority, logger or _LOG)
             last = time.monotonic()
             while not stop.wait(period_s):
                 now = time.monotonic()

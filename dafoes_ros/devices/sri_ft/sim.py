@@ -7,7 +7,9 @@ configured sample rate on wall time. Faults: random dropouts (``drop_probability
 package number still advances, so the client sees the gap), :meth:`FtSimBox.drop_next`,
 :meth:`FtSimBox.corrupt_next` (bad checksums), :meth:`FtSimBox.send_garbage`, ``stalled``
 (nothing sent, nothing answered), ``drop_connections`` and ``restart`` (package numbers
-start again at 0).
+start again at 0). The box stands in for a separate device: with ``realtime_priority`` its
+threads ask for ``SCHED_FIFO`` (:mod:`~dafoes_ros.devices.sim_priority`), so that its frames
+keep their rate on a loaded machine.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ class FtSimBox(LoopbackServer):
         source: Applied wrench as a function of time (s); default zero.
         host: Address to bind (loopback by default).
         port: Port (0: a free one, returned by :meth:`start`).
+        realtime_priority: ``SCHED_FIFO`` priority its threads ask for (0: none).
 
     """
 
@@ -59,8 +62,9 @@ class FtSimBox(LoopbackServer):
         source: WrenchSource | None = None,
         host: str = '127.0.0.1',
         port: int = 0,
+        realtime_priority: int = 0,
     ) -> None:
-        super().__init__(host=host, port=port, name='sri_ft_sim')
+        super().__init__(host=host, port=port, name='sri_ft_sim', realtime_priority=realtime_priority)
         self.config = cfg = config or FtSimConfig()
         self.source = source or (lambda t: (0.0,) * 6)
         self.counters = Counters(('commands', 'refused', 'frames_sent', 'frames_dropped', 'frames_corrupted'))

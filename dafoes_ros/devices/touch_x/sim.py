@@ -3,7 +3,9 @@
 Two ways to run it. Deterministic stepping (:meth:`SimulatedTouchX.step`) advances the
 script by one sample period of *script* time and sends one STATE; the sender's timeouts run
 on the same script time, so an in-process host or a test can drive it sample by sample.
-Wall-time mode (:meth:`start`/:meth:`stop`) streams at the configured rate in a thread.
+Wall-time mode (:meth:`start`/:meth:`stop`) streams at the configured rate in a thread,
+which may ask for ``SCHED_FIFO`` (:mod:`~dafoes_ros.devices.sim_priority`): the simulated
+device stands in for the haptic PC, whose rate a loaded robot PC does not slow.
 Feedback received is recorded with the script time it arrived at. With a ``hand`` model
 (:mod:`~dafoes_ros.devices.touch_x.hand`) the force the sender renders also acts on the
 stylus: each sample sent is the script's (the operator's intent) displaced by the hand's
@@ -16,10 +18,14 @@ Faults for tests:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import threading
 import time
 from dataclasses import dataclass
+from functools import partial
 
+from dafoes_ros.devices.link import Worker
+from dafoes_ros.devices.sim_priority import request_thread_priority
 from dafoes_ros.devices.touch_x.hand import HandConfig, OperatorHand
 from dafoes_ros.devices.touch_x.motion import HapticSample, Motion, Vec3, demo_motion
 from dafoes_ros.devices.touch_x.sender import SenderConfig, TouchXSender
@@ -66,6 +72,7 @@ class SimulatedTouchX:
         self.feedback: list[FeedbackRecord] = []
         self.sent: list[proto.State] = []
         self.sender = self._new_sender()
+        self._worker: Worker | None = None
 
     def _new_sender(self) -> TouchXSender:
         return TouchXSender(
@@ -134,13 +141,27 @@ class SimulatedTouchX:
         return sum(self.step() is not None for _ in range(n))
 
     # -- wall-time mode ----------------------------------------------------------------
-    def start(self) -> None:
-        """Stream in a background thread at ``rate_hz`` of wall time."""
+    def start(self, *, realtime_priority: int = 0, logger: logging.Logger | None = None) -> None:
+        """Stream in a background thread at ``rate_hz`` of wall time.
+
+        Args:
+            realtime_priority: ``SCHED_FIFO`` priority the thread asks for (0: none).
+            logger: Where the thread says whether it got it (default: the sender's logger).
+
+        """
         self._wall_start = time.monotonic() - self._t_s
-        self.sender.start()
+        self._worker = Worker('touch_x_sim', partial(self._stream, realtime_priority, logger))
+        self._worker.start()
+
+    def _stream(self, priority: int, logger: logging.Logger | None, stop: threading.Event) -> None:
+        request_thread_priority(priority, logger or self.sender.logger)
+        self.sender.run(stop)
 
     def stop(self) -> None:
         """Stop streaming and close the connection."""
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.stop()
         self.sender.stop()
         if self._wall_start is not None:
             self._t_s = self.time_s

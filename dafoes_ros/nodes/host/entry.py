@@ -23,9 +23,17 @@ def ros_main(node_cls: type[Node]) -> Callable[[Sequence[str] | None], int]:
 
 
 def run_composed(
-    node_classes: Sequence[type[Node]], argv: Sequence[str], *, executor: str, realtime_priority: int = 0
+    node_classes: Sequence[type[Node]],
+    argv: Sequence[str],
+    *,
+    executor: str,
+    realtime_priority: int = 0,
+    nice: int = 0,
+    cpus: Sequence[int] = (),
 ) -> int:
     """Run ``node_classes`` in this process on one rclpy executor (imported only now)."""
     from dafoes_ros.nodes.host.rclpy_host import run_nodes
 
-    return run_nodes(node_classes, argv, executor=executor, realtime_priority=realtime_priority)
+    return run_nodes(
+        node_classes, argv, executor=executor, realtime_priority=realtime_priority, nice=nice, cpus=cpus
+    )

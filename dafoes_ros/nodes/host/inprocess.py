@@ -4,8 +4,9 @@ Timers fire at ``start + k * period`` on the simulated clock, earliest first (ti
 creation order). Every publication is queued on each matching subscription (KEEP_LAST with
 the subscription's depth: when full, the oldest message is dropped and counted) and all
 queued messages are delivered in publication order after each callback, before the clock
-moves on. A latched publisher (transient-local) keeps its last ``depth`` messages, which a
-latched subscription created later receives first. With ``realtime=True`` the host sleeps
+moves on (a subscription's ``on_lost`` is called for each message dropped). A latched
+publisher (transient-local) keeps its last ``depth`` messages, which a latched subscription
+created later receives first. With ``realtime=True`` the host sleeps
 so simulated time tracks the wall clock (for loop-deadline measurements), and the garbage
 collector runs only in the slack before each deadline (:mod:`.idle_gc`); otherwise it runs
 as fast as the callbacks allow.
@@ -20,7 +21,7 @@ import logging
 import queue
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -31,6 +32,8 @@ from dafoes_ros.nodes.host.checks import check_depth, check_message, check_perio
 from dafoes_ros.nodes.host.idle_gc import IdleCollector
 from dafoes_ros.nodes.host.interface import DEFAULT_DEPTH, Node
 from dafoes_ros.nodes.host.params import ParameterSet, ParamValue, declare_dataclass, merge_overrides
+from dafoes_ros.nodes.lifecycle import LifecycleDriver, LifecycleNode
+from dafoes_ros.realtime.loop import PeriodicLoop, SteppedLoop
 
 N = TypeVar('N', bound=Node)
 C = TypeVar('C')
@@ -46,6 +49,7 @@ class _Subscription:
     callback: Callable[[Any], None]
     depth: int
     raw: bool
+    on_lost: Callable[[int], None] | None = None
     queue: deque[tuple[int, Any]] = field(default_factory=deque)
     received: int = 0
     dropped: int = 0
@@ -108,8 +112,8 @@ class InProcessContext:
     def declare_parameter(self, name: str, default: ParamValue, description: str = '') -> ParamValue:
         return self.parameters.declare(name, default)
 
-    def declare_config(self, cls: type[C], *, prefix: str = '') -> C:
-        return declare_dataclass(self.declare_parameter, cls, prefix)
+    def declare_config(self, cls: type[C], *, prefix: str = '', exclude: Collection[str] = ()) -> C:
+        return declare_dataclass(self.declare_parameter, cls, prefix, exclude)
 
     def create_publisher(
         self, msg_type: str, topic: str, depth: int = DEFAULT_DEPTH, *, latched: bool = False
@@ -131,9 +135,10 @@ class InProcessContext:
         *,
         raw: bool = False,
         latched: bool = False,
+        on_lost: Callable[[int], None] | None = None,
     ) -> None:
         check_depth(self._name, topic, depth)
-        sub = _Subscription(self, msg_type, callback, depth, raw)
+        sub = _Subscription(self, msg_type, callback, depth, raw, on_lost)
         entry = self._host._topic(topic, msg_type)
         entry.subscriptions.append(sub)
         if latched:
@@ -160,6 +165,12 @@ class InProcessContext:
     def add_on_shutdown(self, callback: Callable[[], None]) -> None:
         self.shutdown_callbacks.append(callback)
 
+    def create_loop(
+        self, name: str, period_s: float, cycle: Callable[[int], None], *, priority: int = 0
+    ) -> SteppedLoop:
+        """The loop as a timer of the simulated clock (``priority`` has no meaning here)."""
+        return SteppedLoop(PeriodicLoop(name, period_s, cycle), self.create_timer, self.now_ns)
+
 
 class InProcessHost:
     """Runs nodes in this process on a simulated clock.
@@ -184,6 +195,8 @@ class InProcessHost:
         self.param_files = list(param_files)
         self.nodes: list[Node] = []
         self.contexts: dict[str, InProcessContext] = {}
+        #: The lifecycle of each managed node, by name (trigger transitions with it).
+        self.lifecycles: dict[str, LifecycleDriver] = {}
         self.topics: dict[str, _Topic] = {}
         self._timers: list[tuple[int, int, _InProcessTimer]] = []
         self._order = itertools.count()
@@ -219,6 +232,8 @@ class InProcessHost:
         if unused:
             raise ParameterError(f'node {node_name!r}: unknown parameter(s) {unused}')
         self.nodes.append(node)
+        if isinstance(node, LifecycleNode):
+            self.lifecycles[node_name] = LifecycleDriver(node)
         return node
 
     def _topic(self, name: str, msg_type: str) -> _Topic:
@@ -246,6 +261,8 @@ class InProcessHost:
         if len(sub.queue) >= sub.depth:
             sub.queue.popleft()
             sub.dropped += 1
+            if sub.on_lost is not None:
+                sub.on_lost(1)
         sub.queue.append((seq, payload))
         self._pending.append((seq, sub))
 

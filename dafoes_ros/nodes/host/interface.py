@@ -10,10 +10,12 @@ objects of :mod:`dafoes_ros.msgs` (build them with ``ctx.msg``; ``ns_to_stamp`` 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any, ClassVar, Protocol, TypeVar
 
 from dafoes_ros.nodes.host.params import ParamValue
+from dafoes_ros.realtime.loop import LoopStats
+from dafoes_ros.realtime.process import SchedulingReport
 
 C = TypeVar('C')
 
@@ -37,6 +39,18 @@ class Timer(Protocol):
         """Stop the timer; it never fires again."""
 
 
+class Loop(Protocol):
+    """A started-on-demand real-time loop (:meth:`NodeContext.create_loop`)."""
+
+    stats: LoopStats
+
+    def start(self) -> SchedulingReport:
+        """Start running cycles; return the scheduling the loop got."""
+
+    def stop(self) -> None:
+        """Stop after the current cycle."""
+
+
 class NodeContext(Protocol):
     """What a node may use of its host."""
 
@@ -56,8 +70,8 @@ class NodeContext(Protocol):
 
         """
 
-    def declare_config(self, cls: type[C], *, prefix: str = '') -> C:
-        """Declare one parameter per field of the dataclass ``cls``; return the instance."""
+    def declare_config(self, cls: type[C], *, prefix: str = '', exclude: Collection[str] = ()) -> C:
+        """Declare one parameter per field of the dataclass ``cls`` (but ``exclude``); return the instance."""
 
     def create_publisher(
         self, msg_type: str, topic: str, depth: int = DEFAULT_DEPTH, *, latched: bool = False
@@ -77,10 +91,13 @@ class NodeContext(Protocol):
         *,
         raw: bool = False,
         latched: bool = False,
+        on_lost: Callable[[int], None] | None = None,
     ) -> None:
         """Subscribe; with ``raw`` the callback receives CDR bytes instead of a message.
 
         With ``latched`` (transient-local) it also receives what latched publishers kept.
+        ``on_lost`` is called with the number of messages newly lost before delivery, where
+        the host can tell: its queue dropped them, or the middleware reported them lost.
         """
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
@@ -97,6 +114,16 @@ class NodeContext(Protocol):
 
     def add_on_shutdown(self, callback: Callable[[], None]) -> None:
         """Call ``callback`` once when the host shuts the node down."""
+
+    def create_loop(
+        self, name: str, period_s: float, cycle: Callable[[int], None], *, priority: int = 0
+    ) -> Loop:
+        """A real-time loop calling ``cycle(now_ns)`` every ``period_s`` once started.
+
+        On the rclpy host: a thread of its own on absolute deadlines, asking for ``SCHED_FIFO``
+        at ``priority``; an exception escaping ``cycle`` is raised again on the executor
+        thread. On the in-process host: a timer of the simulated clock (deterministic).
+        """
 
 
 class Node:

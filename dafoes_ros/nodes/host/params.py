@@ -10,7 +10,7 @@ value for a double parameter; write ``1.0``).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
@@ -150,18 +150,25 @@ class ParameterSet:
 
 
 def declare_dataclass(
-    declare: Callable[[str, ParamValue], ParamValue], cls: type[C], prefix: str = ''
+    declare: Callable[[str, ParamValue], ParamValue],
+    cls: type[C],
+    prefix: str = '',
+    exclude: Collection[str] = (),
 ) -> C:
     """Build ``cls`` from parameters, calling ``declare(name, default)`` per field.
 
     Nested dataclass fields recurse with ``prefix.field``; tuple fields become lists for
-    declaration and tuples again in the instance.
+    declaration and tuples again in the instance. Fields named in ``exclude`` (without the
+    prefix) are not parameters: they keep their defaults (a value the node sets from another
+    parameter, declared once).
     """
     if not dataclasses.is_dataclass(cls):
         raise ParameterError(f'{cls!r} is not a dataclass')
     hints = get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     for field in dataclasses.fields(cls):
+        if field.name in exclude:
+            continue
         name = f'{prefix}.{field.name}' if prefix else field.name
         hint = hints[field.name]
         if isinstance(hint, type) and dataclasses.is_dataclass(hint):

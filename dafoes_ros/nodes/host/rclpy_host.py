@@ -14,23 +14,23 @@ Only ``dafoes_ros.nodes.host.entry`` imports this module, and only when a node r
 from __future__ import annotations
 
 import array
-import contextlib
-import gc
 import importlib
 import logging
-import os
 import queue
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any, TypeVar
 
 import rclpy
+import rclpy.lifecycle
 import rclpy.node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle.managed_entity import ManagedEntity
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 
@@ -40,6 +40,9 @@ from dafoes_ros.nodes.host.checks import check_depth, check_message, check_perio
 from dafoes_ros.nodes.host.interface import DEFAULT_DEPTH, Node, Timer
 from dafoes_ros.nodes.host.local_bus import LocalBus, LocalSubscription
 from dafoes_ros.nodes.host.params import ParamValue, check_default, check_value, declare_dataclass
+from dafoes_ros.nodes.lifecycle import TRANSITIONS, LifecycleNode, State, Transition
+from dafoes_ros.realtime.loop import PeriodicLoop
+from dafoes_ros.realtime.process import configure_interpreter, freeze_heap, lower_priority, realtime_process
 
 C = TypeVar('C')
 
@@ -54,9 +57,6 @@ FATAL_MATCH_S = 2.0
 
 #: Longest wait at shutdown for subscribers to acknowledge the last messages, seconds.
 FLUSH_S = 1.0
-
-#: Longest time a Python thread holds the GIL while another waits for it, seconds.
-SWITCH_INTERVAL_S = 0.0005
 
 #: Executors :func:`run_nodes` can use, and the default.
 EXECUTORS = ('events', 'single')
@@ -213,6 +213,7 @@ class RclpyContext:
             self._wake = node.create_guard_condition(self._run_posted).trigger
         self.shutdown_callbacks: list[Callable[[], None]] = []
         self.publishers: list[_RclpyPublisher] = []
+        self.loops: list[PeriodicLoop] = []
         self._bus = bus
         self._system_time = not node.get_parameter('use_sim_time').value
 
@@ -230,8 +231,8 @@ class RclpyContext:
         value = _from_ros(self.node.declare_parameter(name, default, descriptor).value, default)
         return check_value(self.name, name, default, value, self._source)
 
-    def declare_config(self, cls: type[C], *, prefix: str = '') -> C:
-        return declare_dataclass(self.declare_parameter, cls, prefix)
+    def declare_config(self, cls: type[C], *, prefix: str = '', exclude: Collection[str] = ()) -> C:
+        return declare_dataclass(self.declare_parameter, cls, prefix, exclude)
 
     def create_publisher(
         self, msg_type: str, topic: str, depth: int = DEFAULT_DEPTH, *, latched: bool = False
@@ -249,6 +250,7 @@ class RclpyContext:
         *,
         raw: bool = False,
         latched: bool = False,
+        on_lost: Callable[[int], None] | None = None,
     ) -> None:
         check_depth(self.name, topic, depth)
         warm_up(msg_type)
@@ -256,8 +258,16 @@ class RclpyContext:
         def on_raw(data: bytes) -> None:
             callback(data if raw else deserialize(data, msg_type))
 
+        events = None
+        if on_lost is not None:
+            # rclpy.event_handler (Jazzy) by name: the check environment's rclpy predates it.
+            handlers = importlib.import_module('rclpy.event_handler')
+            events = handlers.SubscriptionEventCallbacks(
+                message_lost=lambda info: on_lost(int(info.total_count_change))
+            )
+        qos = qos_profile(depth, latched)
         sub = self.node.create_subscription(
-            message_class(msg_type), topic, on_raw, qos_profile(depth, latched), raw=True
+            message_class(msg_type), topic, on_raw, qos, event_callbacks=events, raw=True
         )
         if self._bus is not None and not latched:
             self._bus.subscribe(sub.topic_name, LocalSubscription(msg_type, callback, raw))
@@ -290,11 +300,36 @@ class RclpyContext:
     def add_on_shutdown(self, callback: Callable[[], None]) -> None:
         self.shutdown_callbacks.append(callback)
 
+    def create_loop(
+        self, name: str, period_s: float, cycle: Callable[[int], None], *, priority: int = 0
+    ) -> PeriodicLoop:
+        """A :class:`PeriodicLoop` thread stamped with this node's clock; what escapes ``cycle``
+        is raised again on the executor thread (the process stops, reporting it)."""
+
+        def reraise(exc: BaseException) -> None:
+            def again() -> None:
+                raise exc
+
+            self.post(again)
+
+        loop = PeriodicLoop(
+            f'{self.name}.{name}',
+            period_s,
+            cycle,
+            priority=priority,
+            stamp_clock=self.now_ns,
+            on_error=reraise,
+        )
+        self.loops.append(loop)
+        return loop
+
     def shutdown(self) -> None:
         """Run what was posted, then the shutdown callbacks in the order they were added.
 
         Last, log how many messages each publisher sent (``published: /topic=N ...``).
         """
+        for loop in self.loops:  # no cycle runs while the node shuts down
+            loop.stop()
         self._run_posted()
         for callback in self.shutdown_callbacks:
             callback()
@@ -339,34 +374,14 @@ def run_node(node_cls: type[Node], argv: Sequence[str] | None = None) -> int:
     return run_nodes([node_cls], argv)
 
 
-def request_realtime(priority: int) -> str:
-    """Ask the OS for ``SCHED_FIFO`` at ``priority`` for every thread of this process; say what happened.
-
-    Called once the nodes are built, so start-up work (imports, models, first connections)
-    does not compete with real-time processes already running; the threads the middleware
-    and the executor started meanwhile are raised with the main thread, and threads started
-    later inherit it. The OS may refuse (no ``CAP_SYS_NICE``, ``ulimit -r`` too low): the
-    process then runs with normal scheduling and says so. 0 asks for nothing.
-    """
-    if priority <= 0:
-        return ''
-    param = os.sched_param(priority)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, param)
-        for task in os.listdir('/proc/self/task'):
-            with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
-                os.sched_setscheduler(int(task), os.SCHED_FIFO, param)
-    except (PermissionError, OSError) as exc:
-        return f'real-time priority {priority} refused by the OS ({exc}); normal scheduling'
-    return f'real-time scheduling: SCHED_FIFO priority {priority}'
-
-
 def run_nodes(
     node_classes: Sequence[type[Node]],
     argv: Sequence[str] | None = None,
     *,
     executor: str = DEFAULT_EXECUTOR,
     realtime_priority: int = 0,
+    nice: int = 0,
+    cpus: Sequence[int] = (),
 ) -> int:
     """Run several node classes in this process on one executor (ROS 2 composition).
 
@@ -375,14 +390,16 @@ def run_nodes(
     ``<name>:`` section. The nodes' code is the same as when each runs alone. Shutdown runs
     each node's shutdown callbacks in the reverse order of construction; a
     :class:`~dafoes_ros.errors.DafoesError` in any node stops all of them with
-    :data:`EXIT_ERROR`. ``realtime_priority`` > 0 asks for ``SCHED_FIFO`` once the nodes are
-    built (see :func:`request_realtime`).
+    :data:`EXIT_ERROR`. ``realtime_priority`` > 0 asks for ``SCHED_FIFO`` for the executor and
+    the middleware's threads once the nodes are built (a real-time loop of a node asks for its
+    own, higher one); ``nice`` and ``cpus`` lower the whole process (the estimator, the recorder),
+    see :mod:`dafoes_ros.realtime.process`. A managed node (:class:`~dafoes_ros.nodes.lifecycle.
+    LifecycleNode`) runs as an rclpy ``LifecycleNode``: ``ros2 lifecycle set`` drives it, and with
+    its ``autostart`` parameter it is configured and activated here.
     """
     args = list(sys.argv if argv is None else argv)
-    # Device clients and simulated peers answer from their own threads; a thread waiting for the
-    # GIL waits up to the switch interval (5 ms by default, a whole servo period) before it may
-    # take it from the executor thread.
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    # Before any thread starts, so that every thread inherits them.
+    settings = [configure_interpreter(), lower_priority(nice, cpus)]
     # rclpy's own SIGINT handler shuts the context down at once, so shutdown callbacks could
     # no longer publish (a final stop command, say). Ctrl-C and SIGTERM (``ros2 launch``
     # escalates to it) only ask the spin loop to stop: the callback running when the signal
@@ -399,22 +416,24 @@ def run_nodes(
     status = 0
     try:
         for node_cls in node_classes:
-            ros_node = rclpy.node.Node(node_cls.NAME)
+            lifecycle = issubclass(node_cls, LifecycleNode)
+            ros_node = (
+                rclpy.lifecycle.LifecycleNode(node_cls.NAME) if lifecycle else rclpy.node.Node(node_cls.NAME)
+            )
             ros_nodes.append(ros_node)
             ctx = RclpyContext(ros_node, source, spinner, bus)
             contexts.append(ctx)
-            node_cls(ctx)
+            node = node_cls(ctx)
+            if isinstance(node, LifecycleNode) and isinstance(ros_node, rclpy.lifecycle.LifecycleNode):
+                manage(node, ros_node)
             spinner.add_node(ros_node)
             # Also the node's first /rosout message, which costs ~10 ms: not in the running loop.
             ctx.logger.info('%s ready', ctx.name)
-        # What start-up allocated (modules, models, robot models) lives as long as the process:
-        # out of the collector's sight, a full collection walks only what the loop allocates.
-        gc.freeze()
-        scheduling = request_realtime(realtime_priority)
-        if scheduling:
-            contexts[0].logger.log(
-                logging.WARNING if 'refused' in scheduling else logging.INFO, '%s', scheduling
-            )
+        log = contexts[0].logger
+        log.info('process: %s, %s', ', '.join(s for s in settings if s), freeze_heap())
+        if realtime_priority > 0:
+            scheduling = realtime_process(realtime_priority)
+            log.log(logging.INFO if scheduling.granted else logging.WARNING, 'executor: %s', scheduling.text)
         while rclpy.ok() and not stop.requested:
             spinner.spin_once(timeout_sec=WAKE_S)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -433,6 +452,61 @@ def run_nodes(
                 ros_node.destroy_node()
             rclpy.try_shutdown()
     return status
+
+
+class _Managed(ManagedEntity):
+    """Hands rclpy's lifecycle transitions to :meth:`LifecycleNode.run_transition` (one state machine).
+
+    The node has already run its ``on_error`` when a transition failed, so rclpy's error
+    processing only reports where it ended.
+    """
+
+    def __init__(self, node: LifecycleNode) -> None:
+        self.node = node
+
+    def _run(self, transition: Transition) -> TransitionCallbackReturn:
+        reached = self.node.run_transition(transition)
+        ok = reached is TRANSITIONS[transition][1]
+        return TransitionCallbackReturn.SUCCESS if ok else TransitionCallbackReturn.ERROR
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._run(Transition.CONFIGURE)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._run(Transition.ACTIVATE)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._run(Transition.DEACTIVATE)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._run(Transition.CLEANUP)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return self._run(Transition.SHUTDOWN)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        ok = self.node.state is State.UNCONFIGURED
+        return TransitionCallbackReturn.SUCCESS if ok else TransitionCallbackReturn.FAILURE
+
+
+def manage(node: LifecycleNode, ros_node: rclpy.lifecycle.LifecycleNode) -> None:
+    """Let rclpy's lifecycle services (``ros2 lifecycle set``) and the node's own requests drive ``node``."""
+    ros_node.add_managed_entity(_Managed(node))
+    triggers: dict[Transition, Callable[[], object]] = {
+        Transition.CONFIGURE: ros_node.trigger_configure,
+        Transition.ACTIVATE: ros_node.trigger_activate,
+        Transition.DEACTIVATE: ros_node.trigger_deactivate,
+        Transition.CLEANUP: ros_node.trigger_cleanup,
+        Transition.SHUTDOWN: ros_node.trigger_shutdown,
+    }
+
+    def trigger(transition: Transition) -> State:
+        triggers[transition]()  # rclpy's state machine calls back into node.run_transition
+        return node.state
+
+    node.trigger = trigger
+    if node.autostart:
+        node.ctx.post(node.autostart_step)
 
 
 def report_fatal(node: rclpy.node.Node, text: str) -> None:
