@@ -24,16 +24,20 @@ in those files. Arguments:
     node reads its own ``<node>:`` section). ``false``: one process per node. ``camera`` and,
     with ``sim:=true``, each simulated peer always run in a process of their own (a peer stands
     in for a separate machine).
-``realtime_priority`` (default ``40``)
-    ``SCHED_FIFO`` priority of the executor and middleware threads of the composed rig process;
-    ``teleop``'s servo loop asks for its own, higher one (``loop.priority`` of
-    config/teleop.yaml, 50). 0: normal scheduling. Where the OS refuses, the nodes say so and
-    run with normal scheduling (README, "Real time").
-``peer_priority`` (default ``45``)
-    ``sim:=true``: ``SCHED_FIFO`` priority of every thread of each simulated peer's process. A
-    peer stands in for a separate machine, so a CPU hog on this one must not make it answer late
-    (a normal-priority thread holding a peer's GIL while the hog runs would). Below the servo
-    loop's 50, above the rig's executors: the peers are not what is under test.
+``rig_nice`` (default ``-10``)
+    Niceness of the rig's processes (composed or not): a larger CPU share than normal processes
+    (a CPU hog, the estimator), so the inputs of the servo loop stay fresh. The loop itself runs
+    in a process of its own at ``SCHED_FIFO`` (``loop.priority`` of config/teleop.yaml, 50).
+    Where the OS refuses, the nodes say so and run at normal priority (README, "Real time").
+``realtime_priority`` (default ``0``)
+    ``SCHED_FIFO`` priority for every thread of the composed rig process (0: none). A whole
+    Python process of ROS callbacks at real-time priority can take so much CPU that the kernel's
+    real-time throttling (95 % per second) stops every real-time thread, the loop's included.
+``peer_nice`` (default ``-10``)
+    ``sim:=true``: niceness of each simulated peer's process; their serving threads ask for
+    ``SCHED_FIFO`` themselves (``realtime_priority`` of config/<peer>.yaml, 45: below the loop).
+    A peer stands in for a separate machine, so a CPU hog on this one must not make it answer
+    late; the peers are not what is under test.
 ``recorder`` (default ``false``)
     ``true``: ``recorder`` too, with config/recorder.yaml, at ``recorder_nice`` (default 0: it
     must keep up with the rig; it never competes with the servo loop, which is real-time).
@@ -97,32 +101,29 @@ def _single(*, executable: str, sim: bool, condition: object) -> Node:
     )
 
 
-def _niced(executable: str, *, parameters: list[object], condition: object) -> Node:
-    """``executable`` alone in its process, niced by the ``<executable>_nice`` argument (``compose``)."""
-    nice = LaunchConfiguration(f'{executable.split("_")[-1]}_nice')
-    return Node(
-        package=PACKAGE,
-        executable='compose',
-        arguments=[executable, '--nice', nice],
-        parameters=parameters,
-        condition=condition,
-        output='screen',
-    )
+#: The launch argument of the composed rig process's SCHED_FIFO priority.
+RT = 'realtime_priority'
 
 
 def _compose(
-    nodes: tuple[str, ...], *, sim: bool, condition: object, realtime: str = 'realtime_priority'
+    nodes: tuple[str, ...],
+    *,
+    parameters: list[object],
+    condition: object,
+    nice: str,
+    realtime: str | None = None,
 ) -> Node:
     """``nodes`` in one process, on one executor (no ``name``: it would rename every node).
 
-    The process asks for ``SCHED_FIFO`` at the launch argument named ``realtime`` (0: nothing).
+    The process takes the niceness of the launch argument named ``nice`` and, with ``realtime``,
+    ``SCHED_FIFO`` at that argument (0: nothing).
     """
-    priority = ['--realtime-priority', LaunchConfiguration(realtime)]
+    priority = ['--realtime-priority', LaunchConfiguration(realtime)] if realtime else []
     return Node(
         package=PACKAGE,
         executable='compose',
-        arguments=[*nodes, *priority],
-        parameters=_files(nodes, sim=sim),
+        arguments=[*nodes, '--nice', LaunchConfiguration(nice), *priority],
+        parameters=parameters,
         condition=condition,
         output='screen',
     )
@@ -140,16 +141,13 @@ def generate_launch_description() -> LaunchDescription:
                 default_value='true',
                 description='true: the rig nodes in one process, the peers in another',
             ),
+            DeclareLaunchArgument('rig_nice', default_value='-10', description="the rig processes' nice"),
             DeclareLaunchArgument(
                 'realtime_priority',
-                default_value='40',
-                description='SCHED_FIFO priority of the rig and peer executors (0: normal scheduling)',
+                default_value='0',
+                description='SCHED_FIFO priority of the composed rig process (0: none; the loop has its own)',
             ),
-            DeclareLaunchArgument(
-                'peer_priority',
-                default_value='45',
-                description='SCHED_FIFO priority of each simulated peer process (0: normal scheduling)',
-            ),
+            DeclareLaunchArgument('peer_nice', default_value='-10', description="the simulated peers' nice"),
             DeclareLaunchArgument('recorder_nice', default_value='0', description="the recorder's niceness"),
             DeclareLaunchArgument('estimator_nice', default_value='5', description="the estimator's nice"),
             DeclareLaunchArgument(
@@ -170,37 +168,45 @@ def generate_launch_description() -> LaunchDescription:
             GroupAction(
                 condition=IfCondition(composed),
                 actions=[
-                    _compose(RIG, sim=False, condition=real_devices),
-                    _compose(RIG, sim=True, condition=simulated),
+                    _compose(
+                        RIG, parameters=_files(RIG, sim=sim_), condition=when, nice='rig_nice', realtime=RT
+                    )
+                    for sim_, when in ((False, real_devices), (True, simulated))
                 ],
             ),
             GroupAction(
                 condition=UnlessCondition(composed),
                 actions=[
-                    *(_single(executable=name, sim=False, condition=real_devices) for name in RIG),
-                    *(_single(executable=name, sim=True, condition=simulated) for name in RIG),
+                    _compose((name,), parameters=_files((name,), sim=on), condition=when, nice='rig_nice')
+                    for on, when in ((False, real_devices), (True, simulated))
+                    for name in RIG
                 ],
             ),
             # Each simulated device stands in for a machine of its own: its own process (its own GIL),
-            # composed or not, every thread of it real-time (peer_priority).
-            *(_compose((name,), sim=True, condition=simulated, realtime='peer_priority') for name in PEERS),
+            # composed or not; its serving threads ask for SCHED_FIFO themselves (config/<peer>.yaml).
+            *(
+                _compose((name,), parameters=_files((name,), sim=True), condition=simulated, nice='peer_nice')
+                for name in PEERS
+            ),
             _single(executable='camera', sim=False, condition=real_devices),
             _single(executable='camera', sim=True, condition=simulated),
-            _niced(
-                'recorder',
+            _compose(
+                ('recorder',),
                 parameters=[_config('recorder')],
                 condition=IfCondition(LaunchConfiguration('recorder')),
+                nice='recorder_nice',
             ),
             # Alone in its process, so the dict (written under /**) reaches force_estimator only. Not
             # `arguments=['--ros-args', '-p', ...]`: launch_ros puts its --params-file after the
             # arguments, and rcl lets the later one win, so the file's checkpoint would.
-            _niced(
-                'force_estimator',
+            _compose(
+                ('force_estimator',),
                 parameters=[
                     _config('force_estimator'),
                     {'checkpoint': ParameterValue(LaunchConfiguration('checkpoint'), value_type=str)},
                 ],
                 condition=IfCondition(LaunchConfiguration('estimator')),
+                nice='estimator_nice',
             ),
         ]
     )

@@ -197,6 +197,7 @@ def start_group(
     overlay: Path | None,
     *,
     realtime_priority: int = 0,
+    nice: int = 0,
     executor: str | None = None,
 ) -> list[Process]:
     """Start ``names`` as one ``compose`` process (``composed``) or one process each (``separate``).
@@ -210,7 +211,8 @@ def start_group(
         own = [CONFIG / f'{n}.yaml' for n in names if (CONFIG / f'{n}.yaml').exists()]
         params = own + [p for p in node_params(names[0], overlay) if p.name != f'{names[0]}.yaml']
         priority = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
-        return [graph.start(label, 'compose', *names, *priority, params=params)]
+        niced = ['--nice', str(nice)] if nice else []
+        return [graph.start(label, 'compose', *names, *priority, *niced, params=params)]
     if executor is not None:
         return [
             graph.start(n, 'compose', n, '--executor', executor, params=node_params(n, overlay))
@@ -219,17 +221,15 @@ def start_group(
     return [graph.start(n, n, params=node_params(n, overlay)) for n in names]
 
 
-#: SCHED_FIFO priority of each simulated peer process (teleop.launch.py's peer_priority default).
-PEER_PRIORITY = 45
+#: Niceness of the rig and of each simulated peer process (teleop.launch.py's rig_nice, peer_nice).
+RIG_NICE = PEER_NICE = -10
 
 
-def start_peers(graph: Graph, overlay: Path | None, *, priority: int = PEER_PRIORITY) -> list[Process]:
-    """Each simulated peer in a process of its own, every thread at ``priority``, as the launch file
-    starts them (a peer stands in for a separate machine)."""
-    return [
-        graph.start(n, 'compose', n, '--realtime-priority', str(priority), params=node_params(n, overlay))
-        for n in PEER_NODES
-    ]
+def start_peers(graph: Graph, overlay: Path | None, *, nice: int = PEER_NICE) -> list[Process]:
+    """Each simulated peer in a process of its own at ``nice``, as the launch file starts them (a
+    peer stands in for a separate machine; its serving threads ask for SCHED_FIFO themselves)."""
+    niced = ('--nice', str(nice))
+    return [graph.start(n, 'compose', n, *niced, params=node_params(n, overlay)) for n in PEER_NODES]
 
 
 def free_port() -> int:
@@ -247,7 +247,7 @@ def sim_overlay(workdir: Path, checkpoint: Path | None, **sections: dict[str, ob
 
     Private ports and a private forceps link let the graph run beside another one; the camera
     gets :data:`SIM_CAMERA_EXTRINSICS` (published on ``/tf_static``). ``sections`` add node
-    sections, or parameters to one (merged with the above at the top level of the section).
+    sections, or parameters to one (merged with the above, two levels deep).
     """
     elfin, ft, haptic = free_port(), free_port(), free_port()
     link = str(workdir / 'forceps_pty')
@@ -266,7 +266,11 @@ def sim_overlay(workdir: Path, checkpoint: Path | None, **sections: dict[str, ob
     if checkpoint is not None:
         overlay['force_estimator'] = {'checkpoint': str(checkpoint), 'device': 'cpu'}
     for node, params in sections.items():
-        overlay[node] = {**overlay.get(node, {}), **params}
+        section = overlay.setdefault(node, {})
+        for key, value in params.items():  # one level deeper: {'sender': {'rate_hz': ...}} keeps the port
+            given = section.get(key)
+            merge = isinstance(given, dict) and isinstance(value, dict)
+            section[key] = {**given, **value} if merge else value  # type: ignore[dict-item]
     return write_overlay(workdir / 'overlay.yaml', overlay)
 
 

@@ -15,7 +15,7 @@ def test_the_registry_names_every_node_executable_of_setup_py_with_its_class(
     setup_py: tuple[dict[str, Any], dict[str, Any]],  # noqa: F811 - the fixture
 ) -> None:
     executables: dict[str, str] = setup_py[0]['NODE_EXECUTABLES']
-    assert set(compose.NODES) == set(executables) - {'compose'}
+    assert set(compose.NODES) == set(executables) - {'compose', 'lifecycle'}  # the two that run no node
     for name, target in compose.NODES.items():
         module, _ = target.split(':')
         assert module == executables[name]

@@ -69,8 +69,9 @@ def test_arguments_and_their_defaults() -> None:
     assert defaults == {
         'sim': 'false',
         'composed': 'true',
-        'realtime_priority': '40',
-        'peer_priority': '45',
+        'rig_nice': '-10',
+        'realtime_priority': '0',
+        'peer_nice': '-10',
         'recorder_nice': '0',
         'estimator_nice': '5',
         'fastdds_profile': str(CONFIG / 'fastdds.xml'),
@@ -92,8 +93,8 @@ def test_every_process_gets_the_fast_dds_profile_and_the_priorities() -> None:
     assert environment(_description(), fastdds_profile='') == {'FASTRTPS_DEFAULT_PROFILES_FILE': ''}
     started = {p.nodes: p for p in _started(sim='true', recorder='true', estimator='true')}
     options = {n: compose.parse(p.arguments)[0] for n, p in started.items() if p.executable == COMPOSE}
-    assert options[RIG].realtime_priority == 40
-    assert all(options[(peer,)].realtime_priority == 45 for peer in PEERS)  # a process each
+    assert (options[RIG].nice, options[RIG].realtime_priority) == (-10, 0)  # the loop is real-time
+    assert all(options[(peer,)].nice == -10 for peer in PEERS)  # a process each
     assert options[('force_estimator',)].nice == 5 and options[('recorder',)].nice == 0
 
 

@@ -82,7 +82,11 @@ def parse(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
         "(default: 0, normal scheduling; a node's real-time loop asks for its own)",
     )
     parser.add_argument(
-        '--nice', type=int, default=0, metavar='N', help='raise the niceness of the process by N (default: 0)'
+        '--nice',
+        type=int,
+        default=0,
+        metavar='N',
+        help='add N to the niceness of the process, -20..19 (negative: a larger CPU share; default: 0)',
     )
     parser.add_argument(
         '--cpus',
@@ -96,8 +100,8 @@ def parse(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:
         parser.error(f'a node is named twice: {args.nodes}')
     if not 0 <= args.realtime_priority <= 99:
         parser.error(f'--realtime-priority must be 0-99, got {args.realtime_priority}')
-    if not 0 <= args.nice <= 19:
-        parser.error(f'--nice must be 0-19, got {args.nice}')
+    if not -20 <= args.nice <= 19:
+        parser.error(f'--nice must be -20..19, got {args.nice}')
     return args, ros
 
 

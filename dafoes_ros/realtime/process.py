@@ -12,8 +12,10 @@ refuses (the process then runs with normal scheduling and says so, with the fix)
   process (no page fault in the loop), as ros2_control's controller manager asks.
 * :func:`realtime_process` — ``SCHED_FIFO`` for every thread of the process (``compose
   --realtime-priority``: the executor of the rig process, below the servo loop).
-* :func:`lower_priority` — ``nice`` and CPU affinity, for the processes that must never
-  compete with the loop (the estimator, the recorder).
+* :func:`set_niceness` — ``nice`` and CPU affinity of a whole process: raised for the rig's
+  executors (they feed the loop, but must not starve the machine: real-time priority for a
+  whole Python process of ROS callbacks runs into the kernel's real-time throttling, which then
+  stops every real-time thread, the loop's included), lowered for the estimator.
 """
 
 from __future__ import annotations
@@ -119,12 +121,17 @@ def realtime_process(priority: int) -> SchedulingReport:
     return SchedulingReport(True, f'real-time scheduling: SCHED_FIFO priority {priority}')
 
 
-def lower_priority(nice: int = 0, cpus: Sequence[int] = ()) -> str:
-    """Raise this process's niceness by ``nice`` and pin it to ``cpus`` (empty: all); say what was done."""
+def set_niceness(nice: int = 0, cpus: Sequence[int] = ()) -> str:
+    """Add ``nice`` to this process's niceness (negative: more CPU share; needs the right to) and pin
+    it to ``cpus`` (empty: all); say what was done. Call it before any thread starts."""
     done = []
-    if nice > 0:
-        os.nice(nice)
-        done.append(f'nice {os.nice(0)}')
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError as exc:
+            done.append(f'nice {nice} refused ({exc}); {RTPRIO_FIX} (and "@realtime - nice -20")')
+        else:
+            done.append(f'nice {os.nice(0)}')
     if cpus:
         try:
             os.sched_setaffinity(0, set(cpus))

@@ -42,7 +42,7 @@ from dafoes_ros.nodes.host.local_bus import LocalBus, LocalSubscription
 from dafoes_ros.nodes.host.params import ParamValue, check_default, check_value, declare_dataclass
 from dafoes_ros.nodes.lifecycle import TRANSITIONS, LifecycleNode, State, Transition
 from dafoes_ros.realtime.loop import PeriodicLoop
-from dafoes_ros.realtime.process import configure_interpreter, freeze_heap, lower_priority, realtime_process
+from dafoes_ros.realtime.process import configure_interpreter, freeze_heap, realtime_process, set_niceness
 
 C = TypeVar('C')
 
@@ -392,14 +392,15 @@ def run_nodes(
     :class:`~dafoes_ros.errors.DafoesError` in any node stops all of them with
     :data:`EXIT_ERROR`. ``realtime_priority`` > 0 asks for ``SCHED_FIFO`` for the executor and
     the middleware's threads once the nodes are built (a real-time loop of a node asks for its
-    own, higher one); ``nice`` and ``cpus`` lower the whole process (the estimator, the recorder),
-    see :mod:`dafoes_ros.realtime.process`. A managed node (:class:`~dafoes_ros.nodes.lifecycle.
-    LifecycleNode`) runs as an rclpy ``LifecycleNode``: ``ros2 lifecycle set`` drives it, and with
-    its ``autostart`` parameter it is configured and activated here.
+    own, higher one); ``nice`` and ``cpus`` set the whole process's share of the CPUs (the rig's
+    executors up, the estimator down), see :mod:`dafoes_ros.realtime.process`. A managed node
+    (:class:`~dafoes_ros.nodes.lifecycle.LifecycleNode`) runs as an rclpy ``LifecycleNode``:
+    ``ros2 lifecycle set`` drives it, and with its ``autostart`` parameter it configures and
+    activates itself.
     """
     args = list(sys.argv if argv is None else argv)
     # Before any thread starts, so that every thread inherits them.
-    settings = [configure_interpreter(), lower_priority(nice, cpus)]
+    settings = [configure_interpreter(), set_niceness(nice, cpus)]
     # rclpy's own SIGINT handler shuts the context down at once, so shutdown callbacks could
     # no longer publish (a final stop command, say). Ctrl-C and SIGTERM (``ros2 launch``
     # escalates to it) only ask the spin loop to stop: the callback running when the signal
