@@ -1,9 +1,11 @@
 """The simulated rig as a ROS 2 graph over Fast DDS: rates, jitter, servo faults, tracking, CPU.
 
-Targets (idle 2-core machine, the full graph with the recorder and an FC force estimator):
-``/rig/state`` 200 Hz mean with p99 inter-arrival <= 7 ms, zero servo faults and zero
-"servo stopped" events over 5 minutes, tracking error within 2x of the in-process closed
-loop, and the whole graph on at most one core.
+Targets (idle 2-core machine, the full graph with the recorder writing raw frames and the
+shipped R-ViT estimator, ``--hogs``: one normal-priority CPU hog per core): zero servo timeouts
+of the controller over 5 minutes, ``/rig/state`` stamps at 200 Hz within 0.5 %, the loop's own
+period p99 <= 5.5 ms and max <= 8 ms (measured inside the loop, ``teleop``'s diagnostics); without
+hogs, ``/rig/state`` p99 inter-arrival <= 7 ms at a normal-priority subscriber; rig, camera and
+recorder together at most 0.8 of a core.
 
 Layouts, each run in turn in this process's run (the machine otherwise idle):
 
@@ -11,9 +13,10 @@ Layouts, each run in turn in this process's run (the machine otherwise idle):
   publishing every 1 kHz sample (the layout and settings before composition);
 - ``separate``: one process per node as ``ros2 run`` starts each now (events executor,
   haptic state at teleop's 200 Hz);
-- ``composed``: ours — the rig's six nodes in one ``compose`` process, the four simulated peers
-  in another (both ``SCHED_FIFO`` when the OS allows: the simulated controller stands for a
-  real-time box); camera, recorder and estimator alone.
+- ``composed``: ours — the rig's five nodes in one ``compose`` process (nice -10), ``teleop``'s
+  servo loop in a ``SCHED_FIFO`` process of its own, each simulated peer in its own process (nice
+  -10, serving threads ``SCHED_FIFO`` 45: they stand for the devices' own machines); camera,
+  recorder and estimator (nice 5) alone, as teleop.launch.py starts them.
 
 Baseline in the same run: the in-process closed loop (simulated clock) on the same stylus
 motion gives the reference tracking error. Tracking error (as tests/test_closed_loop.py
@@ -25,7 +28,8 @@ is a process of its own, listens only to what a user of the rig would (:data:`PR
 is reported apart from the graph.
 
 Needs ``make ros-env``. ``python benchmarks/bench_ros_graph.py [--duration 300]
-[--baseline-duration 60] [--layouts before separate composed] [--json out.json]``
+[--baseline-duration 60] [--layouts before separate composed] [--hogs] [--checkpoint
+models/rvit-mixed.pt] [--json out.json]``
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import shutil
 import sys
 import tempfile
@@ -54,13 +59,16 @@ from dafoes_ros.nodes.host.interface import Node, NodeContext  # noqa: E402
 from dafoes_ros.nodes.host.params import load_yaml_overrides  # noqa: E402
 from dafoes_ros.nodes.teleop_graph import simulated_teleop  # noqa: E402
 from tests.rosgraph import (  # noqa: E402
-    PEER_NODES,
+    RIG_NICE,
     RIG_NODES,
     Graph,
+    cpu_hogs,
     cpu_seconds,
     missing_environment,
     sim_overlay,
     start_group,
+    start_peers,
+    stop_hogs,
     wait_for,
 )
 
@@ -68,8 +76,6 @@ SCALE = 0.5  # config/teleop.yaml mapping.scale
 SERVO_NS = 5_000_000
 #: Topics whose values the probe keeps (for the tracking error).
 KEPT = ('/robot/servo_command', '/robot/joint_states')
-#: Log lines of a servo fault: the controller left online control, or the driver stopped servo.
-FAULTS = {'left_online': 'controller left online control', 'servo_stopped': 'servo stopped'}
 #: What the probe listens to: what the recorder, the estimator, a haptic-feedback user and a
 #: joint-state viewer take (the rig's internal topics stay inside the composed process).
 PROBED = (
@@ -81,7 +87,6 @@ PROBED = (
     '/camera/color/image_raw',
     '/diagnostics',
 )
-RT_PRIORITY = 50
 IMAGE_TOPIC = '/camera/color/image_raw'
 #: config/recorder.yaml's topics and types.
 _RECORDER = load_yaml_overrides(ROOT / 'config' / 'recorder.yaml', 'recorder')
@@ -156,7 +161,14 @@ def in_process_reference(seconds: float) -> dict[str, float]:
 
 
 def run_layout(
-    layout: str, seconds: float, work: Path, checkpoint: Path, bags: Path, *, images: bool = True
+    layout: str,
+    seconds: float,
+    work: Path,
+    checkpoint: Path,
+    bags: Path,
+    *,
+    images: bool = True,
+    hogs: bool = False,
 ) -> dict[str, Any]:
     """Run the whole graph in ``layout`` for ``seconds``, recording into ``bags``; its figures."""
     work.mkdir(parents=True)
@@ -168,7 +180,8 @@ def run_layout(
     overlay = sim_overlay(work, checkpoint, **before, **into)
     group = 'composed' if layout == 'composed' else 'separate'
     executor = 'single' if layout == 'before' else None
-    priority = RT_PRIORITY if layout == 'composed' else 0
+    nice = RIG_NICE if layout == 'composed' else 0
+    hog_processes = cpu_hogs(os.cpu_count() or 1) if hogs else []
     with Graph(work) as graph:
         probe = graph.start(
             'probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(work / 'probe.json'), *PROBED
@@ -176,15 +189,11 @@ def run_layout(
         (recorder, estimator) = start_group(
             graph, 'apps', ('recorder', 'force_estimator'), 'separate', overlay, executor=executor
         )
-        rig = start_group(
-            graph, 'rig', RIG_NODES, group, overlay, realtime_priority=priority, executor=executor
-        )
+        rig = start_group(graph, 'rig', RIG_NODES, group, overlay, nice=nice, executor=executor)
         wait_for(lambda: 'model from' in estimator.text() and 'recording' in recorder.text(), 120)
         time.sleep(1.0)
         (camera,) = start_group(graph, 'camera', ('camera',), 'separate', overlay, executor=executor)
-        peers = start_group(
-            graph, 'peers', PEER_NODES, group, overlay, realtime_priority=priority, executor=executor
-        )
+        peers = start_peers(graph, overlay)
         time.sleep(5.0)  # connections up, arm settled
         measured = [p for p in graph.processes]
         cpu0, t0 = {p.name: cpu_seconds(p) for p in measured}, time.monotonic()
@@ -196,6 +205,7 @@ def run_layout(
         time.sleep(0.5)
         for p in [*rig, estimator, recorder, probe]:
             graph.stop(p)
+    stop_hogs(hog_processes)
     data = json.loads((work / 'probe.json').read_text())
     window_ns = int(seconds * 1e9)
     rates = {}
@@ -215,6 +225,8 @@ def run_layout(
             'max_ms': float(gaps.max()),
         }
     logs = '\n'.join(p.text() for p in graph.processes)
+    controller = data['diagnostic_values'].get('elfin_sim', {})
+    teleop_values = data['diagnostic_values'].get('teleop', {})
     stamped = {t: list(zip(data['stamps'][t], data['values'][t], strict=True)) for t in PROBED if t in KEPT}
     errors = tracking(stamped['/robot/servo_command'], stamped['/robot/joint_states'])
     graph_cpu = {k: v for k, v in cpu.items() if k != 'probe'}
@@ -223,7 +235,12 @@ def run_layout(
         'seconds': seconds,
         'died': died,
         'rates': rates,
-        'faults': {name: logs.count(text) for name, text in FAULTS.items()},
+        'faults': {
+            'servo_timeouts': int(controller.get('servo_timeouts', -1)),
+            'max_push_gap_s': controller.get('max_push_gap_s', ''),
+        },
+        'loop': {k: v for k, v in teleop_values.items() if k.startswith('loop_')},
+        'hogs': len(hog_processes),
         'tracking_median_mm': float(np.median(errors)) if errors.size else float('nan'),
         'tracking_p99_mm': float(np.percentile(errors, 99)) if errors.size else float('nan'),
         'tracking_ratio': tracking_ratio(data['values']['/rig/state']),
@@ -249,9 +266,18 @@ def report(result: dict[str, Any], reference: dict[str, float]) -> None:
         else:
             print(f'  {topic:26s} {f["n"]} messages')
     print(
-        f'  servo faults: left online control {r["faults"]["left_online"]}, '
-        f'servo stopped {r["faults"]["servo_stopped"]}'
+        f'  servo timeouts of the controller {r["faults"]["servo_timeouts"]} '
+        f'(longest gap between pushes {r["faults"]["max_push_gap_s"]} s); CPU hogs {r["hogs"]}'
     )
+    loop = r['loop']
+    if loop:
+        get = loop.get
+        print(
+            f'  servo loop ({get("loop_scheduling", "")}): period p99 {get("loop_period_p99_ms")} ms, '
+            f'max {get("loop_period_max_ms")} ms, overruns {get("loop_overruns")} '
+            f'in {get("loop_cycles")} cycles'
+        )
+        print(f'  period histogram (ms:cycles): {loop.get("loop_period_histogram_ms")}')
     ratio = r['tracking_median_mm'] / reference['tracking_median_mm']
     print(
         f'  tracking error median {r["tracking_median_mm"]:.3f} mm, p99 {r["tracking_p99_mm"]:.3f} mm '
@@ -263,7 +289,7 @@ def report(result: dict[str, Any], reference: dict[str, float]) -> None:
     print(
         f'  CPU (cores): graph {r["graph_cpu_cores"]:.3f} '
         f'(rig + peers {r["rig_and_peers_cpu_cores"]:.3f}); {cpu}'
-        f'{"; rig SCHED_FIFO" if r["realtime"] else ""}'
+        f'{"; servo loop SCHED_FIFO" if r["realtime"] else ""}'
     )
 
 
@@ -288,6 +314,10 @@ def main() -> int:
     parser.add_argument('--json', type=Path, help='also write the figures here')
     parser.add_argument('--no-images', action='store_true', help='the recorder leaves out the raw frames')
     parser.add_argument('--bag-dir', type=Path, help='recorder output (default: a temporary folder)')
+    parser.add_argument('--hogs', action='store_true', help='one normal-priority CPU hog per core beside')
+    parser.add_argument(
+        '--checkpoint', type=Path, help="the estimator's model (default: a small random FC written here)"
+    )
     args = parser.parse_args()
     reason = missing_environment()
     if reason is not None:
@@ -303,12 +333,20 @@ def main() -> int:
     )
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_ros_graph_') as tmp:
-        checkpoint = write_checkpoint(Path(tmp), 'fc')
+        checkpoint = args.checkpoint or write_checkpoint(Path(tmp), 'fc')
         for layout in args.layouts:
             seconds = args.duration if layout == 'composed' else args.baseline_duration
             bags = args.bag_dir or Path(tmp) / 'bags'
             results.append(
-                run_layout(layout, seconds, Path(tmp) / layout, checkpoint, bags, images=not args.no_images)
+                run_layout(
+                    layout,
+                    seconds,
+                    Path(tmp) / layout,
+                    checkpoint,
+                    bags,
+                    images=not args.no_images,
+                    hogs=args.hogs,
+                )
             )
             shutil.rmtree(bags / layout, ignore_errors=True)  # 28 MB/s of camera frames
             report(results[-1], reference)

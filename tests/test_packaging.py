@@ -156,7 +156,8 @@ def _node_classes() -> dict[str, tuple[str, type[Node]]]:
             continue  # the host itself: importing rclpy_host would import rclpy
         module = importlib.import_module(info.name)
         for value in vars(module).values():
-            if inspect.isclass(value) and issubclass(value, Node) and value.__module__ == info.name:
+            own_name = inspect.isclass(value) and 'NAME' in vars(value)  # not a base (LifecycleNode)
+            if own_name and issubclass(value, Node) and value.__module__ == info.name:
                 found[value.NAME] = (info.name, value)
     return found
 

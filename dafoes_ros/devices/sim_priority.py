@@ -9,15 +9,17 @@ Each serving thread of a live peer asks for ``SCHED_FIFO`` with :func:`request_t
 from __future__ import annotations
 
 import logging
-import os
 import threading
+
+from dafoes_ros.realtime.process import realtime_thread
 
 
 def request_thread_priority(priority: int, logger: logging.Logger) -> bool:
     """Ask the OS to schedule the calling thread ``SCHED_FIFO`` at ``priority``; say whether it did.
 
-    Logs the grant (INFO) or the refusal (WARNING: no ``CAP_SYS_NICE``, ``ulimit -r`` too low,
-    a priority outside 1-99, another OS); the thread then keeps normal scheduling. Never raises.
+    Logs the grant (INFO) or the refusal (WARNING, with the fix); the thread then keeps normal
+    scheduling. Never raises. The process's memory is not locked (a peer is not what is under
+    test). See :func:`dafoes_ros.realtime.process.realtime_thread`.
 
     Args:
         priority: 1-99; 0 or less asks for nothing (and logs nothing).
@@ -29,14 +31,7 @@ def request_thread_priority(priority: int, logger: logging.Logger) -> bool:
     """
     if priority <= 0:
         return False
+    report = realtime_thread(priority, lock_memory=False)
     name = threading.current_thread().name
-    if not hasattr(os, 'sched_setscheduler'):
-        logger.warning('%s: no real-time priority on this OS; normal scheduling', name)
-        return False
-    try:
-        os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, OverflowError) as exc:
-        logger.warning('%s: real-time priority %d refused (%s); normal scheduling', name, priority, exc)
-        return False
-    logger.info('%s: real-time scheduling, SCHED_FIFO priority %d', name, priority)
-    return True
+    logger.log(logging.INFO if report.granted else logging.WARNING, '%s: %s', name, report.text)
+    return report.granted

@@ -12,6 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from dafoes_ros.nodes.host.entry import lifecycle_client
 from dafoes_ros.nodes.lifecycle import Transition
 
 #: Seconds to wait for the node's lifecycle services, and for each answer.
@@ -33,9 +34,7 @@ def parse(argv: Sequence[str]) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     """Ask for each transition; 0 when all were done, 1 at the first refused, 2 when unreachable."""
     args = parse(list(sys.argv[1:] if argv is None else argv))
-    from dafoes_ros.nodes.host.rclpy_lifecycle import LifecycleClient  # rclpy: only now
-
-    with LifecycleClient(args.node.lstrip('/'), args.timeout) as client:
+    with lifecycle_client(args.node.lstrip('/'), args.timeout) as client:
         if not client.ready():
             print(
                 f'lifecycle: no lifecycle services of /{args.node.lstrip("/")} within {args.timeout} s',

@@ -2,7 +2,7 @@
 
 As realtime_tools' ``RealtimeBuffer``: a writer (a subscription callback on the executor)
 replaces the value, the loop reads the newest one and never waits. In CPython, rebinding one
-attribute to a new tuple is atomic, so a read sees a whole (value, stamp, count) sample and no
+attribute to a new tuple is atomic, so a read sees a whole (value, stamp, writes) sample and no
 lock is taken on either side.
 """
 
@@ -14,11 +14,11 @@ T = TypeVar('T')
 
 
 class Sample(NamedTuple, Generic[T]):
-    """One written value: the value, when it was written (host clock, ns) and its write count."""
+    """One written value: the value, when it was written (host clock, ns) and how many writes so far."""
 
     value: T
     stamp_ns: int
-    count: int
+    writes: int
 
 
 class RealtimeBuffer(Generic[T]):
@@ -29,8 +29,8 @@ class RealtimeBuffer(Generic[T]):
 
     def write_from_non_rt(self, value: T, stamp_ns: int) -> None:
         """Replace the value (any thread); ``stamp_ns`` is when it was received."""
-        count = 1 if self._sample is None else self._sample.count + 1
-        self._sample = Sample(value, stamp_ns, count)
+        writes = 1 if self._sample is None else self._sample.writes + 1
+        self._sample = Sample(value, stamp_ns, writes)
 
     def read_from_rt(self) -> Sample[T] | None:
         """The newest sample, or None before the first write (never blocks)."""

@@ -85,9 +85,9 @@ class ServoCycle:
     def _new(
         self, name: str, sample: Sample[LeaderSample] | Sample[np.ndarray] | Sample[float] | None
     ) -> bool:
-        if sample is None or sample.count == self._seen[name]:
+        if sample is None or sample.writes == self._seen[name]:
             return False
-        self._seen[name] = sample.count
+        self._seen[name] = sample.writes
         return True
 
     def update(self, inputs: CycleInputs) -> CycleOutputs:

@@ -3,8 +3,29 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Protocol
 
 from dafoes_ros.nodes.host.interface import Node
+from dafoes_ros.nodes.lifecycle import Transition
+
+
+class LifecycleClientLike(Protocol):
+    """What ``lifecycle`` uses of a lifecycle client."""
+
+    node: str
+
+    def __enter__(self) -> LifecycleClientLike: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+    def ready(self) -> bool:
+        """True once the node's lifecycle services answer."""
+
+    def change(self, transition: Transition) -> bool:
+        """Ask for ``transition``; True if the node made it."""
+
+    def state(self) -> str:
+        """The node's state label."""
 
 
 def ros_main(node_cls: type[Node]) -> Callable[[Sequence[str] | None], int]:
@@ -37,3 +58,10 @@ def run_composed(
     return run_nodes(
         node_classes, argv, executor=executor, realtime_priority=realtime_priority, nice=nice, cpus=cpus
     )
+
+
+def lifecycle_client(node: str, timeout_s: float) -> LifecycleClientLike:
+    """A client of ``node``'s lifecycle services (rclpy imported only now)."""
+    from dafoes_ros.nodes.host.rclpy_host import LifecycleClient
+
+    return LifecycleClient(node, timeout_s)
