@@ -119,7 +119,9 @@ def test_the_loop_does_not_oscillate_with_a_firm_grip_and_does_with_a_relaxed_on
     )
     # the criterion can fail: soft and little damped, the hand and the stiff phantom ring at ~8 Hz
     assert not relaxed.stable and relaxed.max_fast_reversals > MAX_FAST_REVERSALS
-    assert relaxed.hf_fraction_max > 5 * firm.hf_fraction_max
+    # 2.9x since the servo loop pushes first and reads the joints after (they lag the command by
+    # a cycle less); the ringing is the same phenomenon, fast reversals included
+    assert relaxed.hf_fraction_max > 2 * firm.hf_fraction_max
 
 
 def test_the_rendered_force_never_exceeds_the_clamp(work: Path) -> None:

@@ -63,6 +63,9 @@ TOPIC_RATES_HZ: dict[str, float] = {
     topics.FORCEPS_STATE: 200.0,
     topics.ROBOT_JOINT_STATES: 200.0,
     topics.ROBOT_SERVO_COMMAND: 200.0,
+    topics.FORCEPS_COMMAND: 200.0,
+    topics.ROBOT_EE_POSE: 200.0,
+    topics.HAPTIC_FEEDBACK: 300.0,  # one per state (200 Hz) and the stale-estimate watchdog's (100 Hz)
     topics.CAMERA_IMAGE: 30.0,
     topics.CAMERA_INFO: 30.0,
     topics.TF_STATIC: 1.0,
