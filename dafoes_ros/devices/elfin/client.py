@@ -121,6 +121,7 @@ class ElfinClient(DeviceClient):
         self._splitter = hans.MessageSplitter()
         self._segments: deque[bytes] = deque()  # received, not read yet
         self._unanswered: dict[str, int] = {}  # requests given up, whose replies are still due
+        self._late: dict[str, hans.Reply] = {}  # the last late OK reply of each command
         for name in ('late_replies', 'given_up'):
             self.counters.inc(name, 0)
         self.servo_active = False
@@ -206,6 +207,8 @@ class ElfinClient(DeviceClient):
                 self.last_fail = (reply.name, int(reply.error_code or 0))
                 if reply.name in ('PushServoJ', 'StartServo'):
                     self.servo_active = False  # the next push starts servo again
+            else:
+                self._late[reply.name] = reply
             return None
         try:
             return hans.parse_reply(segment, expect=name)
@@ -282,6 +285,20 @@ class ElfinClient(DeviceClient):
     def read_joints_rad(self, *, timeout_s: float | None = None) -> tuple[float, ...]:
         """The measured joints in radians."""
         return tuple(math.radians(d) for d in self.read_position(timeout_s=timeout_s).joints_deg)
+
+    def late_joints_rad(self) -> tuple[float, ...] | None:
+        """The joints of the last ``ReadActPos`` reply that came after its request was given up (once).
+
+        Valid data, older than a reply in time: a real-time cycle uses it rather than nothing.
+        """
+        reply = self._late.pop('ReadActPos', None)
+        if reply is None:
+            return None
+        try:
+            return tuple(math.radians(d) for d in hans.actual_position(reply).joints_deg)
+        except hans.HansProtocolError:
+            self.counters.inc('bad_messages')
+            return None
 
     def move_j(self, joints_rad: Sequence[float]) -> tuple[float, ...]:
         """``MoveJ`` to ``joints_rad`` (leaves servo mode); return the joints sent (rad)."""

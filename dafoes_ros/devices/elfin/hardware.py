@@ -1,16 +1,19 @@
-"""The Elfin3 as a hardware component of a real-time loop (as ros2_control's ``SystemInterface``).
+"""The Elfin3 as a hardware component of a real-time loop (as ros2_control's
+``SystemInterface``).
 
 :meth:`ElfinHardware.configure` connects and self-checks (``ReadRobotState``, ``ReadActPos``)
 before any loop runs; from then on the loop calls :meth:`~ElfinHardware.read` (``ReadActPos``)
 and :meth:`~ElfinHardware.write` (``StartServo`` when needed, then ``PushServoJ``) once per
 cycle, each reply awaited at most ``exchange_timeout_s`` (a fraction of the period): a late
-reply costs that cycle its exchange, not the link (the client skips the reply when it comes);
-a controller that stops answering for several requests marks the link lost, and the loop then
-skips the arm without waiting while this component's I/O thread reconnects it with the
-client's backoff. Nothing else blocks the loop: no connect, no DNS, no handshake, and never
-the lock of a reconnect in progress (the loop skips the arm that cycle instead). ``write`` returns
-what was sent or why nothing was; the controller's refusals come back as values, never
-swallowed, and are counted. Its log lines are written by another thread
+reply costs that cycle its exchange, not the link (the client recognises the reply when it
+comes: a pushed command still counts as sent, and a late ``ReadActPos`` gives the next read
+that finds no reply in time its joints, a cycle older, rather than none); a controller that
+stops answering for several requests marks the link lost, and the loop then skips the arm
+without waiting while this component's I/O thread reconnects it with the client's backoff.
+Nothing else blocks the loop: no connect, no DNS, no handshake, and never the lock of a
+reconnect in progress (the loop skips the arm that cycle instead). ``write`` returns what was
+sent or why nothing was; the controller's refusals come back as values, never swallowed, and
+are counted. Its log lines are written by another thread
 (:class:`~dafoes_ros.realtime.logs.DeferredLogger`).
 """
 
@@ -152,8 +155,10 @@ class ElfinHardware:
             return None
         try:
             return self.client.read_joints_rad(timeout_s=timeout_s or self.exchange_timeout_s)
-        except (DeviceConnectionError, DeviceTimeoutError):
-            return None  # late (counted by the client), or the link is lost and reconnects
+        except DeviceTimeoutError:
+            return self.client.late_joints_rad()  # the last late reply, if one came meanwhile
+        except DeviceConnectionError:
+            return None  # the link is lost and reconnects
         except DeviceError:
             return None  # a malformed reply: counted in bad_messages and logged by the client
         finally:
