@@ -201,8 +201,9 @@ def test_the_servo_loop_runs_apart_and_every_dropped_cycle_is_surfaced(session: 
     # The loop runs in a SCHED_FIFO process of its own; what it could not keep is counted where
     # it happens (the controller's servo timeouts on the wall clock, the loop's overruns) and
     # seen by the rig: each timeout makes the next PushServoJ fail, which the client counts (on
-    # time or late). The figures are printed: on this 2-core machine the whole simulated graph
-    # (Python peers, the shipped R-ViT) does not leave the loop zero misses (docs/realtime.md).
+    # time or late), unless the link was lost meanwhile. The figures are printed: on this 2-core
+    # machine the whole simulated graph (Python peers, the estimator) does not leave the loop zero
+    # misses (docs/realtime.md).
     print(f'CPU hogs beside the graph: {session["hogs"]}')
     values = session['probe']['diagnostic_values']
     teleop, controller, link = values['teleop'], values['elfin_sim'], values['elfin3']
@@ -211,7 +212,9 @@ def test_the_servo_loop_runs_apart_and_every_dropped_cycle_is_surfaced(session: 
     assert teleop['lifecycle'] == 'active' and teleop['loop_process'] == 'own'
     assert teleop['loop_scheduling'].startswith('SCHED_FIFO') == (realtime_allowed() is None)
     assert int(teleop['loop_cycles']) >= RUN_S * 200
-    assert int(link['fail_replies']) >= int(controller['servo_timeouts'])  # no drop goes unnoticed
+    # no drop goes unnoticed: a Fail reply follows each timeout, unless the link was lost with it
+    seen = int(link['fail_replies']) + int(link['connection_losses'])
+    assert seen >= int(controller['servo_timeouts']), (link, controller)
     assert len(session['probe']['arrivals']['/robot/joint_states']) > 0
 
 

@@ -10,8 +10,9 @@ stop) and pushes the command (``PushServoJ``). Nothing in the loop logs, publish
 anything but the arm; what it produced goes through a bounded queue to a timer of the
 executor, which publishes the measured joints (``topics.joint_states``), the command sent
 (``topics.servo_command``), the 26-element rig state (``dafoes_msgs/RigState``, stamped by the
-loop: one per cycle), the measured tip pose and the forceps command, and logs what happened (at
-most once per second per kind). With ``loop.process`` (config/teleop.yaml) the loop runs in a
+loop: one per cycle), the measured tip pose and the forceps command (of these four, after a late
+drain, only the newest: their consumers want the present), and logs what happened (at most once
+per second per kind). With ``loop.process`` (config/teleop.yaml) the loop runs in a
 process of its own under rclpy, sharing no GIL with the executor, every thread at
 ``SCHED_FIFO`` ``loop.priority``; otherwise in a thread of this process; on the in-process host
 it is stepped by the simulated clock (deterministic).
@@ -289,8 +290,12 @@ class Teleop(LifecycleNode):
 
     # -- outputs (executor thread) ------------------------------------------------------------
     def _publish_records(self) -> None:
-        for record in self.ports.take_records():
-            self._publish(record)
+        """Publish what the loop queued: every cycle's rig state (it is recorded), and of the
+        joints, command, tip pose and forceps command only the newest (their consumers want the
+        present; a late executor so catches up instead of falling further behind)."""
+        records = self.ports.take_records()
+        for i, record in enumerate(records, start=1 - len(records)):
+            self._publish(record, newest=i == 0)
         snapshot = self.ports.take_counts()
         if snapshot:
             self.counts = dict(snapshot['counts'])  # type: ignore[call-overload]
@@ -300,18 +305,20 @@ class Teleop(LifecycleNode):
             if not self.servo.alive and self.state is State.ACTIVE:
                 self.request(Transition.DEACTIVATE)
 
-    def _publish(self, record: CycleRecord) -> None:
+    def _publish(self, record: CycleRecord, *, newest: bool = True) -> None:
         stamp = ns_to_stamp(record.stamp_ns)
         if record.fatal:
             self._last_fatal = record.fatal
         if record.joints is not None:
             self.measured = record.joints
-            self._publish_joints(self._pub_joints, stamp, record.joints)
+            if newest:
+                self._publish_joints(self._pub_joints, stamp, record.joints)
         outputs, written = record.outputs, record.written
         command = outputs.command
         if command is not None and written is not None:
             if written.sent is not None:
-                self._publish_joints(self._pub_cmd, stamp, np.asarray(written.sent))
+                if newest:
+                    self._publish_joints(self._pub_cmd, stamp, np.asarray(written.sent))
                 self.last_command = command
                 if command.mode is Mode.FOLLOWING and record.leader_ns is not None:
                     self.latency_ns.append(record.stamp_ns - record.leader_ns)
@@ -323,9 +330,9 @@ class Teleop(LifecycleNode):
         self._log_cycle(outputs)
         if record.fatal and self.state is State.ACTIVE:
             self.request(Transition.DEACTIVATE)
-        self._publish_state(stamp, record)
+        self._publish_state(stamp, record, pose=newest)
         grasp = outputs.grasp
-        if grasp is not None:
+        if grasp is not None and newest:
             out = self.ctx.msg(
                 'dafoes_msgs/msg/ForcepsCommand', grasp=grasp.grasp, motor_command=grasp.motor_command
             )
@@ -363,15 +370,16 @@ class Teleop(LifecycleNode):
         msg.position = np.asarray(joints, dtype=np.float64)
         publisher.publish(msg)
 
-    def _publish_state(self, stamp: Any, record: CycleRecord) -> None:
+    def _publish_state(self, stamp: Any, record: CycleRecord, *, pose: bool) -> None:
         if self.measured is None:
             return
         tip = as_pose7(self.robot.fk(self.measured))
-        pose = self.ctx.msg('geometry_msgs/msg/PoseStamped')
-        pose.header.stamp = stamp
-        pose.header.frame_id = self.topics.base_frame
-        _set_pose(pose.pose, tip)
-        self._pub_pose.publish(pose)
+        if pose:
+            msg = self.ctx.msg('geometry_msgs/msg/PoseStamped')
+            msg.header.stamp = stamp
+            msg.header.frame_id = self.topics.base_frame
+            _set_pose(msg.pose, tip)
+            self._pub_pose.publish(msg)
         rig = self.ctx.msg('dafoes_msgs/msg/RigState')
         rig.header.stamp = stamp
         rig.header.frame_id = self.topics.base_frame
