@@ -311,10 +311,11 @@ def test_teleop_started_before_its_controller_configures_once_it_is_up_and_recon
     probe = graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(probe_out), '/diagnostics')
     assert wait_for(lambda: live.snapshot()['arrivals'] != {}, 30)
     teleop = graph.start('teleop', 'teleop', params=node_params('teleop', overlay))
-    assert wait_for(lambda: 'configure failed' in live.status('teleop').get('last_error', ''), 30)
+    # (spawning the servo process takes seconds on a loaded 2-core machine)
+    assert wait_for(lambda: 'configure failed' in live.status('teleop').get('last_error', ''), 90)
     assert live.status('teleop')['lifecycle'] == 'unconfigured'
     peer = graph.start('elfin_sim', 'elfin_sim', params=node_params('elfin_sim', overlay))
-    assert wait_for(lambda: live.status('teleop').get('lifecycle') == 'active', 30), teleop.text()
+    assert wait_for(lambda: live.status('teleop').get('lifecycle') == 'active', 90), teleop.text()
     assert wait_for(lambda: live.status('elfin3').get('connects') == '1', 30)
     assert graph.stop(peer) == 0  # the controller goes away ...
     assert wait_for(lambda: live.status('elfin3').get('state') == 'lost', 30), live.status('elfin3')

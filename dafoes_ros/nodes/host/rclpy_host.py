@@ -57,6 +57,9 @@ WAKE_S = 0.1
 #: Longest wait for a ``/diagnostics`` subscriber before a node's fatal error is published, seconds.
 FATAL_MATCH_S = 2.0
 
+#: Seconds the executor still spins after a stop request, taking what already arrived.
+DRAIN_S = 0.5
+
 #: Longest wait at shutdown for subscribers to acknowledge the last messages, seconds.
 FLUSH_S = 1.0
 
@@ -439,6 +442,12 @@ def run_nodes(
             log.log(logging.INFO if scheduling.granted else logging.WARNING, 'executor: %s', scheduling.text)
         while rclpy.ok() and not stop.requested:
             spinner.spin_once(timeout_sec=WAKE_S)
+        # What already arrived is taken before the nodes shut down: a subscription's messages,
+        # acknowledged by the middleware but not yet handed to a callback, would be lost (a
+        # recorder stopped right after its sources would miss their last messages).
+        deadline = time.monotonic() + DRAIN_S
+        while rclpy.ok() and time.monotonic() < deadline:
+            spinner.spin_once(timeout_sec=0.01)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except DafoesError as exc:
