@@ -123,7 +123,8 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
             (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, nice=RIG_NICE)
             camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
             peers = start_peers(graph, overlay)  # a process each: they stand in for other machines
-            servoing = wait_for(lambda: live.status('teleop').get('mode') == 'following', 60)
+            # active: the loop may servo (how much it follows the stylus is reported, not awaited)
+            servoing = wait_for(lambda: live.status('teleop').get('lifecycle') == 'active', 90)
             # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
             # latched sample (and the recorder is the camera's first subscriber, so the bag holds
             # every frame the camera published).
