@@ -77,12 +77,14 @@ def test_live_a_push_every_cycle_keeps_online_control(live: ElfinSimController) 
                 time.sleep(max(0.0, sent[0] + len(sent) * CYCLE_S - time.monotonic()))
                 sent.append(time.monotonic())
                 client.push_servo_j(ZERO)
+    # A loaded machine may hold this thread: the controller must then judge the gaps it really got.
     late = max(b - a for a, b in itertools.pairwise(sent))
-    if late > 1.5 * CYCLE_S:  # then a timeout is the right answer: this machine, not the controller
-        pytest.skip(f'the test thread was held {late:.3f} s: it did not push every cycle')
-    assert live.mode == 'servo'
-    assert live.counters['servo_timeouts'] == 0 and live.counters['pushes'] == 10
-    assert live.max_push_gap_s < 2 * CYCLE_S and live.counters[gap_counter(2.0)] == 0
+    assert live.max_push_gap_s == pytest.approx(late, abs=0.5 * CYCLE_S)
+    timed_out = live.max_push_gap_s > 2 * CYCLE_S
+    assert (live.counters['servo_timeouts'] > 0) == timed_out
+    if not timed_out:  # the usual case: a push every cycle keeps online control
+        assert live.mode == 'servo' and live.counters['pushes'] == 10
+        assert live.counters[gap_counter(2.0)] == 0
 
 
 class FakeClock:
