@@ -21,6 +21,7 @@ touch_x_sim:
       passivity_max_energy_j: 0.001  # most energy its observer holds, and its start (J; 0: unbounded)
       passivity_damping_n_s_m: 10.0  # damping added while a force is commanded (N s/m)
       passivity_reserve_j: 0.001  # below this observed energy the force fades in proportion (J)
+      passivity_damping_rate_n_per_s: 20.0  # most change of that damping's force per second (N/s; 0: none)
     hand:                         # the operator's hand on the stylus (dafoes_ros/devices/touch_x/hand.py)
       enabled: false              # true: the rendered force pushes the stylus from the script
       mass_kg: 0.5                # hand, fingers and stylus (assumed)

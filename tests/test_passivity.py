@@ -53,16 +53,22 @@ def _stale(k: int, path: np.ndarray) -> tuple[float, float, float] | None:
     'command', [_step, _oscillation, _noise, _delayed_spring, _stale], ids=lambda f: f.__name__.strip('_')
 )
 @pytest.mark.parametrize('max_energy_j', [0.0, 0.001])
-def test_the_observed_energy_never_goes_negative(command: Command, max_energy_j: float) -> None:
-    """Recomputed from what was rendered, not read from the controller."""
+@pytest.mark.parametrize('every', [1, 5], ids=['each_step', 'held'])
+def test_the_observed_energy_never_goes_negative(command: Command, max_energy_j: float, every: int) -> None:
+    """Recomputed from what was rendered, not read from the controller.
+
+    ``held``: a command arrives every 5 steps (the estimator's 200 Hz) and is ramped to.
+    """
     path = _motion(np.random.default_rng(1))
     pc = PassivityController(PassivityConfig(max_energy_j=max_energy_j, max_force_n=1.5))
     energy = pc.initial_energy_j
     lowest = energy
     active = 0.0  # what the commands alone would have returned to the hand
     for k in range(STEPS):
-        cmd = command(k, path)
-        force = np.array(pc.update(k * DT_NS, tuple(path[k]), cmd))  # type: ignore[arg-type]
+        arrival = k - k % every
+        cmd = command(arrival, path)
+        position = tuple(path[k])
+        force = np.array(pc.update(k * DT_NS, position, cmd, command_ns=arrival * DT_NS))  # type: ignore[arg-type]
         assert np.linalg.norm(force) <= 1.5 + 1e-12
         if k:
             v = (path[k] - path[k - 1]) / (DT_NS * 1e-9)
@@ -111,6 +117,41 @@ def test_a_relaxed_hand_on_a_delayed_spring_rings_without_the_controller_and_set
     assert swing_n(PassivityConfig()) < 0.05
 
 
+def test_a_command_arriving_every_5_ms_is_ramped_to_and_a_zero_renders_at_once() -> None:
+    pc = PassivityController(PassivityConfig(damping_n_s_m=0.0))
+    still = (0.0, 0.0, 0.0)
+    rendered = []
+    for k in range(20):  # 0.1 N more every 5 ms, the stylus at rest
+        arrival = k - k % 5
+        command = (0.0, 0.1 * (arrival // 5), 0.0)
+        rendered.append(pc.update(k * DT_NS, still, command, command_ns=arrival * DT_NS)[1])
+    # no step of 0.1 N: 0.02 N per 1 ms step, each command reached one arrival interval late
+    assert rendered[10:15] == pytest.approx([0.12, 0.14, 0.16, 0.18, 0.2])
+    assert np.diff(rendered[6:]) == pytest.approx(np.full(13, 0.02))
+    for k in range(20, 25):
+        assert pc.update(k * DT_NS, still, still, command_ns=20 * DT_NS) == still  # removed at once
+    # the next command, 5 ms later, is ramped to from zero
+    assert pc.update(25 * DT_NS, still, (0.0, 0.5, 0.0), command_ns=25 * DT_NS)[1] == pytest.approx(0.1)
+
+
+def test_the_contact_damper_starts_from_zero_and_never_pulls() -> None:
+    """The stylus reaches a contact at 40 mm/s, then leaves it at 40 mm/s while a small force is commanded."""
+    pc = PassivityController(PassivityConfig())
+    rate = PassivityConfig().damping_rate_n_per_s * DT_NS * 1e-9  # the damper's largest change per step
+    y, forces = 0.0, []
+    for k in range(40):
+        y -= 40e-6  # pressing down at 40 mm/s: the damper pushes up, with the command
+        forces.append(pc.update(k * DT_NS, (0.0, y, 0.0), (0.0, 0.05, 0.0) if k >= 10 else None)[1])
+    # full damping would add 10 N s/m x 40 mm/s = 0.4 N at once; it grows by at most 0.02 N a step
+    assert forces[10] == pytest.approx(0.05 + rate) and forces[29] == pytest.approx(0.05 + 0.4)
+    assert np.diff(forces[10:]).max() <= rate + 1e-12
+    for k in range(40, 80):
+        y += 40e-6  # leaving: the damper (-0.4 N) would pull the stylus back down
+        force = pc.update(k * DT_NS, (0.0, y, 0.0), (0.0, 0.05, 0.0))
+        assert force[1] >= -1e-12
+    assert force == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)  # cancelled, not reversed
+
+
 def test_the_estimator_side_zeroes_estimates_outside_the_training_data() -> None:
     feedback = HapticFeedback(HapticFeedbackConfig(force_frame='base', dead_band_n=0.0))
     force, s = np.array([0.0, 0.0, -3.0]), 100 * DT_NS
@@ -122,7 +163,7 @@ def test_the_estimator_side_zeroes_estimates_outside_the_training_data() -> None
     assert any(feedback.update(4 * s, 4 * s, force).force)  # back once inside
 
 
-@pytest.mark.parametrize('field', ['max_force_n', 'max_energy_j', 'damping_n_s_m'])
+@pytest.mark.parametrize('field', ['max_force_n', 'max_energy_j', 'damping_n_s_m', 'damping_rate_n_per_s'])
 def test_parameters_out_of_range_are_refused(field: str) -> None:
     with pytest.raises(ParameterError, match=field):
         PassivityConfig(**{field: -1.0})  # type: ignore[arg-type]

@@ -20,6 +20,7 @@ from dafoes_ros.nodes.touch_x_sim import TouchXSimConfig
 from dafoes_ros.sim.delays import LoopDelays
 from dafoes_ros.sim.haptic_loop import (
     MAX_FAST_REVERSALS,
+    OUT_OF_CONTACT_N,
     count_fast_reversals,
     count_reversals,
     depth_spring_checkpoint,
@@ -119,7 +120,7 @@ def test_a_feedback_session_records_the_estimate_and_the_feedback(with_feedback:
     assert len(with_feedback.feedback.estimated) == recorded[topics.FORCE_ESTIMATED]
 
 
-def test_the_firm_grip_is_stable_and_passivity_control_calms_the_relaxed_one(
+def test_both_grips_are_stable_with_passivity_control_and_the_relaxed_one_rings_without(
     with_feedback: Clip, work: Path, spring: Path
 ) -> None:
     firm = _metrics(with_feedback)
@@ -133,8 +134,11 @@ def test_the_firm_grip_is_stable_and_passivity_control_calms_the_relaxed_one(
     calmed = _metrics(
         simulate_clip(SCENE, 0, work / 'relaxed', name='clip', feedback=FeedbackOptions(spring, hand=RELAXED))
     )
-    assert calmed.max_fast_reversals < ringing.max_fast_reversals
+    # the relaxed grip that rings without it is stable with it, by the same criterion
+    assert calmed.stable and calmed.max_fast_reversals <= MAX_FAST_REVERSALS
+    assert len(calmed.contacts) == 1 and calmed.breaks == 0
     assert calmed.hf_fraction_max < 0.5 * ringing.hf_fraction_max
+    assert calmed.out_of_contact_max_n <= OUT_OF_CONTACT_N
 
 
 def test_the_rendered_force_never_exceeds_the_clamp(work: Path) -> None:

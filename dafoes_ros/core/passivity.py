@@ -11,11 +11,26 @@ commanded force ``F*`` (what the bridge sent, haptic device frame):
   ``E(n) = sum_k -F(k) . v(k) dt(k)`` (the rendered force ``F`` acts on the hand, so pushing
   against it puts energy in). A passive environment never returns more than it took:
   ``E >= 0``. A delayed, noisy or learned force estimate may (it releases late, rings).
-* **contact damping**: while a force is commanded, a fixed damper ``-b v`` is added to it
-  (``damping_n_s_m``). It only takes energy (``b |v|^2 >= 0``), so it leaves the observer's bound
-  intact, and it gives the hand on the stylus the damping a stiff rendered contact takes from
-  it, so that the controller below rarely has to act (its action is abrupt: the force along
-  ``v`` is cut within a step).
+* **hold**: the command arrives at the estimator's rate (200 Hz), slower than the device renders.
+  Held as it comes (zero-order), each new command is a step every 5 ms, while the contact damper
+  below changes at every 1 kHz step: the sum is a 200 Hz sawtooth on the rendered force. A new command
+  is instead reached by a linear ramp from the one rendered, over the interval between the last
+  two arrivals (a first-order hold: one arrival interval late, at most :data:`MAX_HOLD_S`; a caller
+  that gives no arrival stamps, or commands that arrive at every step, render each as it is). A
+  zero command renders zero at once.
+* **contact damping**: while a force is commanded, a damper ``-b v`` is added to it
+  (``damping_n_s_m``). It gives the hand on the stylus the damping a stiff rendered contact takes
+  from it, so that the controller below rarely has to act (its action is abrupt: the force along
+  ``v`` is cut within a step). Two limits make it the damping of a contact rather than of a
+  switch: its force changes by at most ``damping_rate_n_per_s`` per second, starting from zero
+  when a force is first commanded (the stylus reaches a contact moving: at 39 mm/s a full
+  10 N s/m damper would step the force by 0.39 N in one step), and it may cancel the commanded
+  force but never reverse it, along the command's direction (a damper on a contact's velocity
+  pulls the stylus back into the contact as it leaves: the sticking force of the linear
+  spring-damper contact, which Hunt and Crossley's contact law, J. Appl. Mech. 42(2), 1975, and
+  Marhefka and Orin, IEEE Trans. SMC-A 29(6), 1999, remove by making the damping vanish with
+  the contact force). Neither limit is needed for the observer's bound: the controller acts on the
+  sum.
 * **controller**: when the force would make ``E`` negative, a variable damper along ``v``
   dissipates the excess, ``F = F* - alpha v`` with ``alpha = -(E(n-1) - F* . v dt) / (|v|^2 dt)``,
   which leaves ``E(n) = 0`` (counted ``damped``). The damper's force is at most ``|F*|``.
@@ -40,6 +55,9 @@ from dafoes_ros.devices.touch_x.motion import Vec3, clamp_force
 from dafoes_ros.errors import ParameterError
 
 ZERO: Vec3 = (0.0, 0.0, 0.0)
+#: The longest ramp to a new command (s): commands further apart (a late or lost message) are
+#: not stretched over the gap. Twice the estimator's 5 ms period.
+MAX_HOLD_S = 0.01
 
 
 def _dot(a: Vec3, b: Vec3) -> float:
@@ -56,6 +74,8 @@ class PassivityConfig:
         max_energy_j: Most energy the observer holds (J; 0: unbounded).
         damping_n_s_m: Contact damping while a force is commanded (N s/m).
         reserve_j: Below this observed energy the force fades in proportion (J; 0: no fading).
+        damping_rate_n_per_s: Largest change of the contact damper's force per second (N/s; 0: no
+            limit); the feedback's own rate limit (``feedback.max_rate_n_per_s``, 20 N/s).
 
     """
 
@@ -64,6 +84,7 @@ class PassivityConfig:
     max_energy_j: float = 0.001
     damping_n_s_m: float = 10.0
     reserve_j: float = 0.001
+    damping_rate_n_per_s: float = 20.0
 
     def __post_init__(self) -> None:
         if not (self.max_force_n > 0 and math.isfinite(self.max_force_n)):
@@ -72,6 +93,10 @@ class PassivityConfig:
             raise ParameterError(f'passivity: max_energy_j must be >= 0, got {self.max_energy_j!r}')
         if not (self.damping_n_s_m >= 0 and math.isfinite(self.damping_n_s_m)):
             raise ParameterError(f'passivity: damping_n_s_m must be >= 0, got {self.damping_n_s_m!r}')
+        if not (self.damping_rate_n_per_s >= 0 and math.isfinite(self.damping_rate_n_per_s)):
+            raise ParameterError(
+                f'passivity: damping_rate_n_per_s must be >= 0, got {self.damping_rate_n_per_s!r}'
+            )
 
 
 class PassivityController:
@@ -86,6 +111,13 @@ class PassivityController:
         self.force: Vec3 = ZERO
         self._position: Vec3 | None = None
         self._t_ns: int | None = None
+        self._clear_hold()
+
+    def _clear_hold(self) -> None:
+        #: The held command: where its ramp started, its target, when it began (ns), how long (ns).
+        self._hold: tuple[Vec3, Vec3, int, int] | None = None
+        self._arrival_ns: int | None = None
+        self._damper: Vec3 = ZERO
 
     @property
     def initial_energy_j(self) -> float:
@@ -98,26 +130,35 @@ class PassivityController:
         self.force = ZERO
         self._position = None
         self._t_ns = None
+        self._clear_hold()
 
-    def update(self, now_ns: int, position: Vec3 | None, command: Vec3 | None) -> Vec3:
+    def update(
+        self, now_ns: int, position: Vec3 | None, command: Vec3 | None, *, command_ns: int | None = None
+    ) -> Vec3:
         """The force to render now.
 
         Args:
             now_ns: The device clock (ns).
             position: The stylus position now (m, device frame; None: unknown, no velocity).
             command: The commanded force (N, device frame); None when stale or absent.
+            command_ns: When ``command`` arrived (ns, device clock); a new stamp is a new command.
+                None: every call brings a new command.
 
         """
+        last_ns = self._t_ns
         velocity, dt = self._velocity(now_ns, position)
         if command is None:
             self.counts['stale'] += 1
+            self._clear_hold()
             self.force = ZERO
             return ZERO
         force, clamped = clamp_force(command, self.config.max_force_n)
         if self.config.enabled and dt > 0:
-            if any(command):
-                b = self.config.damping_n_s_m
-                force = (force[0] - b * velocity[0], force[1] - b * velocity[1], force[2] - b * velocity[2])
+            force = self._held(force, now_ns, last_ns, now_ns if command_ns is None else command_ns)
+            if any(force):
+                force = self._damped(force, velocity, dt)
+            else:
+                self._damper = ZERO
             force = self._fade(force)
             force = self._passive(force, velocity, dt)
             force, clamped_again = clamp_force(force, self.config.max_force_n)
@@ -141,6 +182,52 @@ class PassivityController:
             (position[1] - last[1]) / dt,
             (position[2] - last[2]) / dt,
         ), dt
+
+    def _held(self, command: Vec3, now_ns: int, last_ns: int | None, arrival_ns: int) -> Vec3:
+        """The first-order hold of the command (see the module docstring)."""
+        if not any(command):
+            self._hold = None
+            self._arrival_ns = arrival_ns
+            return ZERO
+        if arrival_ns != self._arrival_ns:
+            start = now_ns if last_ns is None else last_ns  # the ramp's first step ends now
+            period = 0 if self._arrival_ns is None else arrival_ns - self._arrival_ns
+            period = min(period, round(MAX_HOLD_S * 1e9))
+            origin = self._held_at(start)  # None after a zero command: the ramp starts from zero
+            self._hold = (ZERO if origin is None else origin, command, start, period)
+            self._arrival_ns = arrival_ns
+        held = self._held_at(now_ns)
+        return command if held is None else held
+
+    def _held_at(self, t_ns: int) -> Vec3 | None:
+        if self._hold is None:
+            return None
+        origin, target, start, period = self._hold
+        k = 1.0 if period <= 0 else min(1.0, max(0.0, (t_ns - start) / period))
+        return (
+            origin[0] + k * (target[0] - origin[0]),
+            origin[1] + k * (target[1] - origin[1]),
+            origin[2] + k * (target[2] - origin[2]),
+        )
+
+    def _damped(self, force: Vec3, velocity: Vec3, dt: float) -> Vec3:
+        """``force`` plus the contact damper, rate-limited and never reversing ``force``."""
+        b = self.config.damping_n_s_m
+        damper = (-b * velocity[0], -b * velocity[1], -b * velocity[2])
+        rate = self.config.damping_rate_n_per_s
+        step = (damper[0] - self._damper[0], damper[1] - self._damper[1], damper[2] - self._damper[2])
+        size = math.sqrt(_dot(step, step))
+        if rate > 0 and size > rate * dt:
+            k = rate * dt / size
+            last = self._damper
+            damper = (last[0] + k * step[0], last[1] + k * step[1], last[2] + k * step[2])
+        self._damper = damper
+        norm = math.sqrt(_dot(force, force))
+        along = _dot(damper, force) / norm
+        if along < -norm:  # it would pull: keep only what cancels the command along its direction
+            k = (along + norm) / norm
+            damper = (damper[0] - k * force[0], damper[1] - k * force[1], damper[2] - k * force[2])
+        return (force[0] + damper[0], force[1] + damper[1], force[2] + damper[2])
 
     def _fade(self, force: Vec3) -> Vec3:
         reserve = self.config.reserve_j

@@ -56,11 +56,13 @@ class SenderConfig:
     max_force_n: float = 3.0
     reconnect_initial_s: float = 0.1
     reconnect_max_s: float = 2.0
-    #: Passivity controller on the rendered force (core/passivity.py): on, its energy bound, its damping.
+    #: Passivity controller on the rendered force (core/passivity.py): on, its energy bound, its
+    #: damping, its reserve, the damping's rate limit.
     passivity: bool = True
     passivity_max_energy_j: float = PassivityConfig.max_energy_j
     passivity_damping_n_s_m: float = PassivityConfig.damping_n_s_m
     passivity_reserve_j: float = PassivityConfig.reserve_j
+    passivity_damping_rate_n_per_s: float = PassivityConfig.damping_rate_n_per_s
 
     def __post_init__(self) -> None:
         positive = ('rate_hz', 'connect_timeout_s', 'link_timeout_s', 'feedback_timeout_s', 'max_force_n')
@@ -116,6 +118,7 @@ class TouchXSender:
                 max_energy_j=config.passivity_max_energy_j,
                 damping_n_s_m=config.passivity_damping_n_s_m,
                 reserve_j=config.passivity_reserve_j,
+                damping_rate_n_per_s=config.passivity_damping_rate_n_per_s,
             )
         )
         self.version: int | None = None
@@ -297,7 +300,8 @@ class TouchXSender:
         if self.connected and self._feedback is not None and fresh:
             command = self._feedback.force
         before = self.passivity.counts.copy()
-        force = self.passivity.update(now_ns, self._position if self.connected else None, command)
+        position = self._position if self.connected else None
+        force = self.passivity.update(now_ns, position, command, command_ns=self._feedback_ns)
         for event in ('clamped', 'damped'):
             if self.passivity.counts[event] > before[event]:
                 self.counters.inc(f'force_{event}')
