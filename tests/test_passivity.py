@@ -10,6 +10,7 @@ import pytest
 
 from dafoes_ros.core.haptic_feedback import HapticFeedback, HapticFeedbackConfig
 from dafoes_ros.core.passivity import PassivityConfig, PassivityController
+from dafoes_ros.devices.touch_x.motion import Vec3
 from dafoes_ros.errors import ParameterError
 
 DT_NS = 1_000_000  # the Touch X servo period
@@ -134,22 +135,37 @@ def test_a_command_arriving_every_5_ms_is_ramped_to_and_a_zero_renders_at_once()
     assert pc.update(25 * DT_NS, still, (0.0, 0.5, 0.0), command_ns=25 * DT_NS)[1] == pytest.approx(0.1)
 
 
-def test_the_contact_damper_starts_from_zero_and_never_pulls() -> None:
-    """The stylus reaches a contact at 40 mm/s, then leaves it at 40 mm/s while a small force is commanded."""
-    pc = PassivityController(PassivityConfig())
-    rate = PassivityConfig().damping_rate_n_per_s * DT_NS * 1e-9  # the damper's largest change per step
-    y, forces = 0.0, []
-    for k in range(40):
-        y -= 40e-6  # pressing down at 40 mm/s: the damper pushes up, with the command
-        forces.append(pc.update(k * DT_NS, (0.0, y, 0.0), (0.0, 0.05, 0.0) if k >= 10 else None)[1])
+def _press_and_leave(pc: PassivityController, command: float, velocity: Vec3) -> list[Vec3]:
+    """40 steps pressing down then 40 leaving at ``velocity`` (m/s, its y negated), ``command`` up (N)."""
+    position, forces = np.zeros(3), []
+    for k in range(80):
+        sign = -1.0 if k < 40 else 1.0
+        position = position + np.array([velocity[0], sign * velocity[1], velocity[2]]) * DT_NS * 1e-9
+        cmd = (0.0, command, 0.0) if k >= 10 else None
+        forces.append(pc.update(k * DT_NS, tuple(position), cmd))  # type: ignore[arg-type]
+    return forces
+
+
+def test_the_contact_damper_starts_from_zero_acts_along_the_force_and_never_pulls() -> None:
+    """The stylus reaches a contact at 40 mm/s, then leaves it at 40 mm/s.
+
+    The store unbounded and no fading: what is rendered is the damper's doing (the press puts in
+    more than the release takes back).
+    """
+    config = PassivityConfig(max_energy_j=0.0, reserve_j=0.0)
+    rate = config.damping_rate_n_per_s * DT_NS * 1e-9  # the damper's largest change per step
+    fy = [f[1] for f in _press_and_leave(PassivityController(config), 0.5, (0.0, 0.04, 0.0))]
     # full damping would add 10 N s/m x 40 mm/s = 0.4 N at once; it grows by at most 0.02 N a step
-    assert forces[10] == pytest.approx(0.05 + rate) and forces[29] == pytest.approx(0.05 + 0.4)
-    assert np.diff(forces[10:]).max() <= rate + 1e-12
-    for k in range(40, 80):
-        y += 40e-6  # leaving: the damper (-0.4 N) would pull the stylus back down
-        force = pc.update(k * DT_NS, (0.0, y, 0.0), (0.0, 0.05, 0.0))
-        assert force[1] >= -1e-12
-    assert force == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)  # cancelled, not reversed
+    assert fy[10] == pytest.approx(0.5 + rate) and fy[29] == pytest.approx(0.5 + 0.4)
+    assert np.diff(fy[10:40]).max() <= rate + 1e-12
+    assert fy[79] == pytest.approx(0.5 - 0.4)  # leaving: it lessens the force, 20 steps to turn
+    # a small command: the damper cancels it as the stylus leaves, never pulls, and never more than doubles it
+    small = _press_and_leave(PassivityController(config), 0.05, (0.0, 0.04, 0.0))
+    assert max(f[1] for f in small) == pytest.approx(0.1)
+    assert min(f[1] for f in small[10:]) >= -1e-12 and small[79] == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    # moving across the force, as in free motion: no drag
+    across = _press_and_leave(PassivityController(config), 0.5, (0.1, 0.0, 0.1))
+    assert all(f == pytest.approx((0.0, 0.5, 0.0)) for f in across[10:])
 
 
 def test_the_estimator_side_zeroes_estimates_outside_the_training_data() -> None:

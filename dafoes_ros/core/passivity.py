@@ -18,19 +18,25 @@ commanded force ``F*`` (what the bridge sent, haptic device frame):
   two arrivals (a first-order hold: one arrival interval late, at most :data:`MAX_HOLD_S`; a caller
   that gives no arrival stamps, or commands that arrive at every step, render each as it is). A
   zero command renders zero at once.
-* **contact damping**: while a force is commanded, a damper ``-b v`` is added to it
-  (``damping_n_s_m``). It gives the hand on the stylus the damping a stiff rendered contact takes
-  from it, so that the controller below rarely has to act (its action is abrupt: the force along
-  ``v`` is cut within a step). Two limits make it the damping of a contact rather than of a
-  switch: its force changes by at most ``damping_rate_n_per_s`` per second, starting from zero
-  when a force is first commanded (the stylus reaches a contact moving: at 39 mm/s a full
-  10 N s/m damper would step the force by 0.39 N in one step), and it may cancel the commanded
-  force but never reverse it, along the command's direction (a damper on a contact's velocity
-  pulls the stylus back into the contact as it leaves: the sticking force of the linear
-  spring-damper contact, which Hunt and Crossley's contact law, J. Appl. Mech. 42(2), 1975, and
-  Marhefka and Orin, IEEE Trans. SMC-A 29(6), 1999, remove by making the damping vanish with
-  the contact force). Neither limit is needed for the observer's bound: the controller acts on the
-  sum.
+* **contact damping**: while a force is commanded, a damper ``-b (v . u) u`` along the command's
+  direction ``u`` is added to it (``damping_n_s_m``). It gives the hand on the stylus the damping
+  a stiff rendered contact takes from it, so that the controller below rarely has to act (its
+  action is abrupt: the force along ``v`` is cut within a step). It is the damping of a contact,
+  not of a switch or of free motion:
+
+  - along the contact's normal only: there is no rendered stiffness across it to stabilise, and
+    a viscous drag across it is felt as resistance to free motion (10 N s/m at the 0.1 m/s of a
+    free move is 1 N, for an estimate of a few tenths of a newton);
+  - its force changes by at most ``damping_rate_n_per_s`` per second, starting from zero when a
+    force is first commanded: the stylus reaches a contact moving, and at 39 mm/s the full
+    10 N s/m would step the force by 0.39 N within one step;
+  - its magnitude is at most the commanded force's: it may cancel the command but never reverse
+    it (a damper on a contact's velocity otherwise pulls the stylus back into the contact as it
+    leaves: the sticking force of the linear spring-damper contact, which Hunt and Crossley's
+    contact law, J. Appl. Mech. 42(2), 1975, removes by letting the damping vanish with the
+    contact force; Marhefka and Orin, IEEE Trans. SMC-A 29(6), 1999), and at most double it.
+
+  None of these limits is needed for the observer's bound: the controller acts on the sum.
 * **controller**: when the force would make ``E`` negative, a variable damper along ``v``
   dissipates the excess, ``F = F* - alpha v`` with ``alpha = -(E(n-1) - F* . v dt) / (|v|^2 dt)``,
   which leaves ``E(n) = 0`` (counted ``damped``). The damper's force is at most ``|F*|``.
@@ -117,7 +123,8 @@ class PassivityController:
         #: The held command: where its ramp started, its target, when it began (ns), how long (ns).
         self._hold: tuple[Vec3, Vec3, int, int] | None = None
         self._arrival_ns: int | None = None
-        self._damper: Vec3 = ZERO
+        #: The contact damper's force along the command (N).
+        self._damper = 0.0
 
     @property
     def initial_energy_j(self) -> float:
@@ -158,7 +165,7 @@ class PassivityController:
             if any(force):
                 force = self._damped(force, velocity, dt)
             else:
-                self._damper = ZERO
+                self._damper = 0.0
             force = self._fade(force)
             force = self._passive(force, velocity, dt)
             force, clamped_again = clamp_force(force, self.config.max_force_n)
@@ -211,23 +218,15 @@ class PassivityController:
         )
 
     def _damped(self, force: Vec3, velocity: Vec3, dt: float) -> Vec3:
-        """``force`` plus the contact damper, rate-limited and never reversing ``force``."""
-        b = self.config.damping_n_s_m
-        damper = (-b * velocity[0], -b * velocity[1], -b * velocity[2])
-        rate = self.config.damping_rate_n_per_s
-        step = (damper[0] - self._damper[0], damper[1] - self._damper[1], damper[2] - self._damper[2])
-        size = math.sqrt(_dot(step, step))
-        if rate > 0 and size > rate * dt:
-            k = rate * dt / size
-            last = self._damper
-            damper = (last[0] + k * step[0], last[1] + k * step[1], last[2] + k * step[2])
-        self._damper = damper
+        """``force`` plus the contact damper along it: rate-limited, at most ``|force|``."""
         norm = math.sqrt(_dot(force, force))
-        along = _dot(damper, force) / norm
-        if along < -norm:  # it would pull: keep only what cancels the command along its direction
-            k = (along + norm) / norm
-            damper = (damper[0] - k * force[0], damper[1] - k * force[1], damper[2] - k * force[2])
-        return (force[0] + damper[0], force[1] + damper[1], force[2] + damper[2])
+        damper = -self.config.damping_n_s_m * _dot(velocity, force) / norm
+        rate = self.config.damping_rate_n_per_s * dt
+        if rate > 0:
+            damper = min(self._damper + rate, max(self._damper - rate, damper))
+        self._damper = damper
+        k = 1.0 + min(1.0, max(-1.0, damper / norm))
+        return (force[0] * k, force[1] * k, force[2] * k)
 
     def _fade(self, force: Vec3) -> Vec3:
         reserve = self.config.reserve_j
