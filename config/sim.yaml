@@ -1,8 +1,10 @@
-# What `sim:=true` (launch/teleop.launch.py) sets over the nodes' own config/<node>.yaml: the
-# simulated peers' start state, and the rig nodes pointed at those peers. The launch passes this
-# file after each node's own file(s), composed or not; every node reads only its own section.
-# Values repeated from another file are checked equal by tests/test_teleop_launch.py:
+# What `sim:=true` (launch/teleop.launch.py, launch/elfin_driver.launch.py) sets over the nodes'
+# own config/<node>.yaml: the simulated peers' start state, and the rig nodes pointed at those
+# peers. The launch passes this file after each node's own file(s), composed or not; every node
+# reads only its own section. Values repeated from another file are checked equal by
+# tests/test_teleop_launch.py and tests/test_elfin_driver_launch.py:
 #   teleop elfin.host/port          = elfin_sim host/port           (config/elfin_sim.yaml)
+#   elfin_driver elfin.host/port    = elfin_sim host/port           (config/elfin_sim.yaml)
 #   ft_sensor sensor.host/port      = ft_sim host/port              (config/ft_sim.yaml)
 #   touch_x_sim sender.host/port    = touch_x_bridge server.bind_host/port (config/touch_x_bridge.yaml)
 #   forceps_bridge forceps.port     = forceps_sim link              (config/forceps_sim.yaml)
@@ -41,3 +43,9 @@ teleop:
       port: 10003
     mapping:
       deadman: true   # the scripted operator holds the grey button while drawing
+elfin_driver:
+  ros__parameters:
+    autostart: true   # configure and activate at start: servo the simulated controller at once
+    elfin:
+      host: 127.0.0.1
+      port: 10003

@@ -95,6 +95,8 @@ def test_the_node_loads_its_parameter_file_and_runs_against_its_peer(
         assert node.port > 0  # type: ignore[attr-defined]
         return
     assert isinstance(device, DeviceRunner)
+    if name in host.lifecycles:  # a managed node connects at configure
+        host.lifecycles[name].trigger('configure')
     got: list[Any] = []
     host.contexts[name].create_subscription(
         'diagnostic_msgs/msg/DiagnosticArray', topics.DIAGNOSTICS, got.append

@@ -183,9 +183,10 @@ def test_sim_points_each_client_at_its_peer(composed: str) -> None:
 
 
 def test_sim_file_sets_only_parameters_of_the_nodes_own_files() -> None:
-    started = {n for p in _started(sim='true') for n in p.nodes}
+    driver = evaluate(describe(ROOT / 'launch' / 'elfin_driver.launch.py'), sim='true')
+    started = {n for p in (*_started(sim='true'), *driver) for n in p.nodes}
     sections = set(_sections(Path(SIM_FILE)))
-    assert sections <= started, f'config/sim.yaml names nodes sim:=true does not start: {sections - started}'
+    assert sections <= started, f'config/sim.yaml names nodes no sim:=true starts: {sections - started}'
     for name in sections:
         own = load_yaml_overrides(CONFIG / f'{name}.yaml', name)
         for key, value in load_yaml_overrides(SIM_FILE, name).items():

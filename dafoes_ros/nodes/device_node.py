@@ -27,6 +27,13 @@ wakes it. An error on the I/O thread is handled as above; an unexpected exceptio
 again on the executor thread (``ctx.post``), where it stops the node as it would have in the
 tick. On the in-process host (simulated clock, deterministic) there is no I/O thread: the
 device is connected in the constructor and served in the tick, and writes run at once.
+
+A managed (lifecycle) node's runner (``managed``) connects nothing at construction: the node's
+configure calls :meth:`DeviceRunner.start`, which connects and self-checks on the calling
+thread (a transition waits for its answer anyway) and raises what failed, then serves the
+device as above; its cleanup calls :meth:`DeviceRunner.stop`. With ``on_fault`` the node is
+told once, on the executor, when the device failed (a fault reconnecting cannot fix) or stayed
+lost for ``lost_timeout_s``; :attr:`DeviceRunner.fault` says why until it is connected again.
 """
 
 from __future__ import annotations
@@ -35,12 +42,13 @@ import contextlib
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, Generic, TypeVar
 
 from dafoes_ros.devices.common import (
+    ConnectionState,
     Counters,
     DeviceClient,
     DeviceConnectionError,
@@ -155,6 +163,12 @@ class DeviceRunner(Generic[D]):
             deterministic (:func:`deterministic_host`).
         max_buffered: Items read and not yet handled the I/O thread keeps (the oldest are
             dropped beyond, counted in ``unhandled_dropped``).
+        managed: Connect and serve only from :meth:`start` on (a managed node's configure).
+        on_fault: Told once (on the executor, with :attr:`fault`) when the device failed or
+            stayed lost for ``lost_timeout_s``.
+        lost_timeout_s: How long a lost device may take to come back before ``on_fault``
+            (0: only a failed device is a fault).
+        extra_values: The node's own key/values for the diagnostics, besides its counters.
 
     """
 
@@ -172,6 +186,10 @@ class DeviceRunner(Generic[D]):
         handle: Callable[[Sequence[T]], None] | None = None,
         io_thread: bool | None = None,
         max_buffered: int = MAX_BUFFERED,
+        managed: bool = False,
+        on_fault: Callable[[str], None] | None = None,
+        lost_timeout_s: float = 0.0,
+        extra_values: Callable[[], Mapping[str, object]] | None = None,
     ) -> None:
         require_positive(ctx, diagnostics_period_s=config.diagnostics_period_s)
         if (read is None) != (handle is None):
@@ -193,13 +211,21 @@ class DeviceRunner(Generic[D]):
         self._writes_lock = threading.Lock()
         self._wake = threading.Event()
         self._seen_connected = False
+        self._on_fault = on_fault
+        self._lost_timeout_s = lost_timeout_s
+        self._lost_since_ns: int | None = None
+        self._extra_values = extra_values
+        #: Why the device is given up (failed, or lost too long), once told; empty otherwise.
+        self.fault = ''
         client.logger = ctx.logger
         self._diag_pub = ctx.create_publisher('diagnostic_msgs/msg/DiagnosticArray', config.diagnostics_topic)
         ctx.create_timer(period_s, self.tick)
         ctx.create_timer(config.diagnostics_period_s, self.publish_diagnostics)
         use_thread = not deterministic_host(ctx) if io_thread is None else io_thread
         self._worker = Worker(f'{ctx.name}-io', self._serve) if use_thread else None
-        ctx.add_on_shutdown(self.shutdown)
+        ctx.add_on_shutdown(self.stop)
+        if managed:
+            return
         if self._worker is not None:
             self._worker.start()
         else:
@@ -215,6 +241,7 @@ class DeviceRunner(Generic[D]):
         """One period on the executor (see the module docstring); device errors are handled, never raised."""
         if self._worker is None:
             if not self.client.reconnect_if_due():
+                self._watch()
                 return
             if self._read_once is not None:
                 self._guarded(self._read_once)
@@ -227,6 +254,55 @@ class DeviceRunner(Generic[D]):
         if (connected or self._seen_connected) and not still:
             self._wake.set()  # lost: an idle I/O thread reconnects now
         self._seen_connected = still
+        self._watch()
+
+    def start(self, check: Callable[[], object] | None = None) -> None:
+        """Connect now, run ``check`` (the node's self-check), then serve the device (``managed``).
+
+        Runs on the calling thread; the reconnects that follow run on the I/O thread where
+        there is one.
+
+        Raises:
+            DeviceError: The device cannot be reached, failed its handshake, or ``check``
+                raised; the client is left disconnected.
+
+        """
+        client = self.client
+        try:
+            client.connect()
+            if check is not None:
+                check()
+        except DeviceError:
+            client.disconnect()
+            raise
+        self._seen_connected = True
+        if self._worker is not None:
+            self._worker.start()
+
+    def _watch(self) -> None:
+        """Tell ``on_fault`` once when the device failed or stayed lost for ``lost_timeout_s``."""
+        if self._on_fault is None:
+            return
+        client = self.client
+        if client.state in (ConnectionState.CONNECTED, ConnectionState.DISCONNECTED):
+            self._lost_since_ns, self.fault = None, ''
+            return
+        now = self.ctx.now_ns()
+        if self._lost_since_ns is None:
+            self._lost_since_ns = now
+        lost_s = (now - self._lost_since_ns) * 1e-9
+        if client.state is ConnectionState.FAILED:
+            fault = f'{client.name} failed: {client.last_error}'
+        elif self._lost_timeout_s > 0 and lost_s >= self._lost_timeout_s:
+            fault = (
+                f'{client.name} at {client.address} lost for {lost_s:.2f} s '
+                f'(lost_timeout_s {self._lost_timeout_s} s): {client.last_error}'
+            )
+        else:
+            return
+        if not self.fault:
+            self.fault = fault
+            self._on_fault(fault)
 
     def write(self, kind: str, action: Callable[[], object]) -> None:
         """Run ``action``, a command to the device, on the I/O thread (at once without one).
@@ -263,11 +339,16 @@ class DeviceRunner(Generic[D]):
     def publish_diagnostics(self) -> None:
         """Publish the device's ``DiagnosticArray`` (client values and the node's counters)."""
         ctx = self.ctx
-        status = self.client.diagnostics(msg=ctx.msg, extra=self.counters.snapshot(), health=self.health())
+        extra: dict[str, object] = dict(self.counters.snapshot())
+        if self._extra_values is not None:
+            extra.update(self._extra_values())
+        status = self.client.diagnostics(msg=ctx.msg, extra=extra, health=self.health())
         self._diag_pub.publish(diagnostic_array(ctx.now_ns(), [status], msg=ctx.msg))
 
-    def shutdown(self) -> None:
+    def stop(self) -> None:
         """Close the client: stop and join the I/O thread, which closes it last, or close it here.
+
+        At shutdown, and at a managed node's cleanup (:meth:`start` serves it again).
 
         An I/O thread still inside a connect after :data:`JOIN_S` is left to close the client
         when the connect returns (logged).
