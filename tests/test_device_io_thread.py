@@ -252,3 +252,48 @@ def test_a_loss_seen_in_the_tick_wakes_the_idle_io_thread_to_reconnect(host: InP
     client.fault = None
     run_until(host, lambda: client.counters['connects'] == 2 and len(steps) >= 6)
     run_until(host, lambda: owner.status()[0] == Level.OK)
+
+
+def test_a_managed_device_is_served_from_start_told_when_lost_too_long_and_closed_at_stop(
+    host: InProcessHost,
+) -> None:
+    client, handled, faults = Gate(), list[int](), list[str]()
+    client.release.set()
+    owner = host.add_node(Owner)
+    runner = DeviceRunner(
+        host.contexts['owner'],
+        client,
+        CONFIG,
+        period_s=0.01,
+        read=client.read,
+        handle=handled.extend,
+        io_thread=True,
+        managed=True,
+        on_fault=faults.append,
+        lost_timeout_s=0.2,
+    )
+    host.run_for(0.1)
+    assert client.state is ConnectionState.DISCONNECTED and io_threads() == [] and handled == []
+
+    def refuse() -> None:
+        raise DeviceError('gate: not a gate')
+
+    with pytest.raises(DeviceError, match='not a gate'):
+        runner.start(refuse)  # a failed self-check: the client is closed again, nothing served
+    assert client.state is ConnectionState.DISCONNECTED and io_threads() == []
+    runner.start()  # connected when it returns, served on the I/O thread from then on
+    assert client.connected and io_threads() == [IO_THREAD]
+    run_until(host, lambda: len(handled) >= 3)
+    client.release.clear()  # the reconnect will hang
+    client.fault = DeviceConnectionError('gate: peer went away')
+    run_until(host, lambda: bool(faults))
+    assert faults == [runner.fault] and 'lost for' in faults[0] and 'peer went away' in faults[0]
+    host.run_for(0.3)
+    assert len(faults) == 1  # told once
+    client.fault = None
+    client.release.set()
+    run_until(host, lambda: client.connected and owner.ticks > 0)
+    host.run_for(0.02)
+    assert runner.fault == ''  # connected again
+    runner.stop()
+    assert client.state is ConnectionState.DISCONNECTED and io_threads() == []
