@@ -8,7 +8,7 @@ Figures:
   :func:`solve_ik` of the same targets from the home pose (a cold solve per cycle), and the ratio.
 - cycle: the whole :meth:`TeleopController.step` (mapping, limits, IK, guard), median and p99.
 - deadlines: on the in-process host in real-time mode for ``--seconds``, graph ``loop`` (the
-  simulated teleoperation loop: Touch X at 1 kHz -> bridge -> teleop -> elfin_driver ->
+  simulated teleoperation loop: Touch X at 1 kHz -> bridge -> teleop (its servo loop) ->
   simulated Elfin3, over loopback TCP) and graph ``teleop`` (the node alone, fed the stylus at
   1 kHz, its commands echoed back as joints). A servo command's lateness is its wall-clock
   arrival minus its scheduled time (against the most punctual one); later than one period

@@ -1,4 +1,4 @@
-"""Closed loop, in process: simulated Touch X -> bridge -> teleop -> elfin_driver -> simulated Elfin3."""
+"""Closed loop, in process: simulated Touch X -> bridge -> teleop (its servo loop) -> simulated Elfin3."""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ WAIT_S = 10.0
 def parse(argv: Sequence[str]) -> argparse.Namespace:
     """The node name and the transitions (``get``: none)."""
     parser = argparse.ArgumentParser(prog='lifecycle', description=__doc__.split('\n\n')[1])
-    parser.add_argument('node', help='the managed node, e.g. teleop or /teleop')
+    parser.add_argument('node', help='the managed node, e.g. teleop, /teleop or elfin_driver')
     choices = [t.value for t in Transition] + ['get']
     parser.add_argument(
         'transitions', nargs='+', choices=choices, metavar='TRANSITION', help=', '.join(choices)

@@ -2,7 +2,7 @@
 
 One clip, on the in-process host::
 
-    scripted operator -> SimulatedTouchX -TCP-> touch_x_bridge -> teleop -> elfin_driver
+    scripted operator -> SimulatedTouchX -TCP-> touch_x_bridge -> teleop (its servo loop)
         -TCP-> elfin_sim (stepped) -> RigPlant: arm joints -> forceps tip -> contact force
         -> SteppedFtBox (sensor frame: contact + tool weight + bias + noise) -TCP-> ft_sensor
         -> ft_compensation -> recorder;   RigPlant -> RenderedCamera -> camera -> recorder
