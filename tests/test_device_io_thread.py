@@ -97,7 +97,9 @@ def io_threads() -> list[str]:
     return [t.name for t in threading.enumerate() if t.name == IO_THREAD]
 
 
-def serve(host: InProcessHost, client: Gate, handled: list[int]) -> tuple[Owner, DeviceRunner[Gate]]:
+def serve(
+    host: InProcessHost, client: Gate, handled: list[int], **options: Any
+) -> tuple[Owner, DeviceRunner[Gate]]:
     owner = host.add_node(Owner)
     runner = DeviceRunner(
         host.contexts['owner'],
@@ -107,6 +109,7 @@ def serve(host: InProcessHost, client: Gate, handled: list[int]) -> tuple[Owner,
         read=client.read,
         handle=handled.extend,
         io_thread=True,
+        **options,
     )
     return owner, runner
 
@@ -259,19 +262,7 @@ def test_a_managed_device_is_served_from_start_told_when_lost_too_long_and_close
 ) -> None:
     client, handled, faults = Gate(), list[int](), list[str]()
     client.release.set()
-    owner = host.add_node(Owner)
-    runner = DeviceRunner(
-        host.contexts['owner'],
-        client,
-        CONFIG,
-        period_s=0.01,
-        read=client.read,
-        handle=handled.extend,
-        io_thread=True,
-        managed=True,
-        on_fault=faults.append,
-        lost_timeout_s=0.2,
-    )
+    owner, runner = serve(host, client, handled, managed=True, on_fault=faults.append, lost_timeout_s=0.2)
     host.run_for(0.1)
     assert client.state is ConnectionState.DISCONNECTED and io_threads() == [] and handled == []
 
