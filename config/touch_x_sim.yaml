@@ -6,6 +6,8 @@ touch_x_sim:
     motion: demo                  # demo (looping square), still, or a motion CSV file (looped)
     demo_side_m: 0.04             # side of the demo square (m)
     demo_period_s: 4.0            # one lap (s)
+    diagnostics_topic: /diagnostics
+    diagnostics_period_s: 1.0     # status `touch_x_sim`: feedback count, its age p50/p99/max, rendered force
     sender:
       host: 127.0.0.1
       port: 5600

@@ -15,10 +15,11 @@ from dafoes_ros.devices.touch_x.motion import demo_motion
 from dafoes_ros.devices.touch_x.sender import SenderConfig
 from dafoes_ros.devices.touch_x.sim import SimulatedTouchX
 from dafoes_ros.formats import topics
-from dafoes_ros.msgs import stamp_to_ns
+from dafoes_ros.msgs import ns_to_stamp, stamp_to_ns
 from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.host.params import load_yaml_overrides
 from dafoes_ros.nodes.touch_x_bridge import TouchXBridge
+from dafoes_ros.nodes.touch_x_sim import TouchXSim
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'touch_x_bridge.yaml'
 
@@ -169,3 +170,40 @@ def test_garbage_is_counted_in_the_diagnostics_and_publishing_goes_on(graph: Gra
     assert len(graph.states) > before + 90
     last = graph.diagnostics[-1].status[0]
     assert int(_values(last)['bad_frames']) >= 1 and last.level == Level.OK
+
+
+def test_the_simulated_touch_x_reports_the_feedback_it_received_and_its_age() -> None:
+    # The bridge and the simulated Touch X as nodes on one host: feedback stamped 20 ms in the
+    # past (an estimate of the input of 20 ms ago) arrives 20 ms and the link's steps old.
+    g = Graph(poll_rate_hz=200.0)
+    try:
+        device = g.host.add_node(
+            TouchXSim, parameters={'sender.port': g.node.server.port, 'diagnostics_period_s': 0.05}
+        )
+        status: list[Any] = []
+        g.host.contexts['touch_x_bridge'].create_subscription(
+            'diagnostic_msgs/msg/DiagnosticArray',
+            topics.DIAGNOSTICS,
+            lambda m: status.extend(s for s in m.status if s.name == 'touch_x_sim'),
+        )
+        g.run(30, device=False)
+        assert device.leader.sender.connected
+        ctx = g.host.contexts['touch_x_bridge']
+        for _ in range(10):
+            wrench = ctx.msg('geometry_msgs/msg/WrenchStamped')
+            wrench.header.stamp = ns_to_stamp(ctx.now_ns() - 20_000_000)
+            wrench.wrench.force.z = 1.0
+            g.feedback.publish(wrench)
+            g.run(10, device=False)
+        g.run(150, device=False)  # past the device's feedback_timeout_s (0.1 s)
+        last = status[-1]
+        values = _values(last)
+        assert last.level == Level.OK and values['connected'] == 'True'
+        counts = [values[k] for k in ('feedback', 'feedback_unmatched', 'feedback_age_samples')]
+        assert counts == ['10', '0', '10']
+        assert 20.0 <= float(values['feedback_age_p50_ms']) <= float(values['feedback_age_max_ms']) <= 27.0
+        assert values['feedback_force_max_N'] == '1.0000'
+        assert 0.0 < float(values['rendered_force_max_N']) <= 3.0
+        assert values['rendered_force_N'] == '0.0000 0.0000 0.0000'  # the last feedback is stale now
+    finally:
+        g.host.shutdown()

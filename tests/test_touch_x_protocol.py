@@ -213,3 +213,26 @@ def test_a_long_stream_fed_in_recv_sized_chunks_loses_no_frame() -> None:
         out += drain(decoder, tx.TouchXProtocolError)[0]
     assert [s.seq for s in out] == list(range(1500))
     assert decoder.skipped == 0
+
+
+def test_a_feedback_is_as_old_as_the_state_it_answers_was_sent() -> None:
+    sent = tx.SentStates(capacity=8)
+    for seq in range(10):
+        sent.record(seq, 1_000 * seq)
+    assert sent.age_ns(tx.Feedback(0, 7, (0.0, 0.0, 0.0)), 9_500) == 2_500
+    assert sent.sent_ns(9) == 9_000
+    assert sent.sent_ns(1) is None  # overwritten by seq 9: older than the 8 kept
+    assert sent.age_ns(tx.Feedback(0, 12, (0.0, 0.0, 0.0)), 9_500) is None  # never sent
+    sent.clear()
+    assert sent.sent_ns(9) is None
+
+
+def test_sent_states_follow_the_sequence_across_its_wrap() -> None:
+    sent = tx.SentStates(capacity=4)
+    seqs = [(tx.SEQ_MODULO - 2 + k) % tx.SEQ_MODULO for k in range(4)]  # ..., 2^32 - 1, 0, 1
+    for k, seq in enumerate(seqs):
+        sent.record(seq, 10 * k)
+    assert [sent.sent_ns(s) for s in seqs] == [0, 10, 20, 30]
+    for capacity in (0, 5):  # a power of two divides 2^32: no two of the last `capacity` share a slot
+        with pytest.raises(ValueError, match='power of two'):
+            tx.SentStates(capacity=capacity)

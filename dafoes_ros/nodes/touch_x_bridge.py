@@ -8,7 +8,9 @@ poll once on ``state_topic`` (``dafoes_msgs/HapticState``, stamped with the rece
 A stale leader (no STATE for
 ``server.stale_timeout_s``) publishes nothing and reports ERROR, never the old sample again.
 Force feedback from ``feedback_topic`` (``geometry_msgs/WrenchStamped``, force part, N) is
-clamped to ``server.max_force_n`` (counted) and sent to the haptic PC. Under ``ros2 run`` the
+clamped to ``server.max_force_n`` (counted) and sent to the haptic PC, naming the STATE it
+answers: the newest received by the message's header stamp (the stamp of the estimate; zero:
+the newest received), from which the haptic PC measures the feedback's age. Under ``ros2 run`` the
 listener is opened (``server.peer_host`` resolved, which may wait on DNS) on the node's I/O
 thread (:mod:`~dafoes_ros.nodes.device_node`); the polls and the feedback stay on the executor:
 neither waits (sockets without blocking, feedback queued by
@@ -24,7 +26,7 @@ import numpy as np
 
 from dafoes_ros.devices.touch_x.client import TouchXServer, TouchXServerConfig
 from dafoes_ros.formats import topics
-from dafoes_ros.msgs import ns_to_stamp
+from dafoes_ros.msgs import ns_to_stamp, stamp_to_ns
 from dafoes_ros.nodes.device_node import DeviceNodeConfig, DeviceRunner, require_positive
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
@@ -78,7 +80,8 @@ class TouchXBridge(Node):
 
     def _on_feedback(self, msg: Any) -> None:
         f = msg.wrench.force
-        self.server.send_feedback((float(f.x), float(f.y), float(f.z)))
+        stamp = stamp_to_ns(msg.header.stamp)
+        self.server.send_feedback((float(f.x), float(f.y), float(f.z)), stamp_ns=stamp or None)
 
 
 main = ros_main(TouchXBridge)

@@ -22,12 +22,21 @@ hand model (:mod:`~dafoes_ros.devices.touch_x.hand`, parameters ``hand.*``): the
 are the script displaced by the hand's deflection, and on the in-process host each step's
 rendered force and deflection are kept in ``rendered`` (host time, for the simulated rig's
 measurements).
+
+Every ``diagnostics_period_s`` it publishes its status ``touch_x_sim`` on ``diagnostics_topic``:
+the sender's counters (STATEs sent, ``feedback`` received, ``feedback_stale``,
+``feedback_unmatched``), the feedback's age since the STATE it answers left the device
+(``feedback_age_p50_ms``, ``_p99_ms``, ``_max_ms`` over the most recent FEEDBACKs,
+:mod:`~dafoes_ros.devices.touch_x.feedback_age`), the largest force a FEEDBACK commanded
+(``feedback_force_max_N``) and the force rendered now and at most so far (``rendered_force_N``,
+``rendered_force_max_N``); WARN while not connected to the bridge.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
 from dafoes_ros.devices.touch_x.hand import HandConfig
 from dafoes_ros.devices.touch_x.motion import (
     HapticSample,
@@ -41,7 +50,7 @@ from dafoes_ros.devices.touch_x.motion import (
 from dafoes_ros.devices.touch_x.sender import SenderConfig
 from dafoes_ros.devices.touch_x.sim import SimulatedTouchX
 from dafoes_ros.errors import DafoesError, ParameterError
-from dafoes_ros.nodes.device_node import deterministic_host
+from dafoes_ros.nodes.device_node import DeviceNodeConfig, deterministic_host, require_positive
 from dafoes_ros.nodes.host.entry import ros_main
 from dafoes_ros.nodes.host.interface import Node, NodeContext
 
@@ -54,7 +63,7 @@ class SimSenderConfig(SenderConfig):
 
 
 @dataclass
-class TouchXSimConfig:
+class TouchXSimConfig(DeviceNodeConfig):
     """Parameters of ``touch_x_sim`` (the link settings under ``sender.``)."""
 
     sender: SimSenderConfig = field(default_factory=SimSenderConfig)
@@ -100,6 +109,7 @@ class TouchXSim(Node):
     def __init__(self, ctx: NodeContext) -> None:
         super().__init__(ctx)
         self.config = cfg = ctx.declare_config(TouchXSimConfig)
+        require_positive(ctx, diagnostics_period_s=cfg.diagnostics_period_s)
         hand = cfg.hand if cfg.hand.enabled else None
         self.leader = SimulatedTouchX(cfg.sender, scripted_motion(cfg), hand=hand)
         #: Per step with the hand model: what the device rendered and the stylus deflection.
@@ -110,6 +120,8 @@ class TouchXSim(Node):
             self.leader.start(realtime_priority=cfg.realtime_priority, logger=ctx.logger)
         else:
             ctx.create_timer(1.0 / cfg.sender.rate_hz, self._step)
+        self._diag_pub = ctx.create_publisher('diagnostic_msgs/msg/DiagnosticArray', cfg.diagnostics_topic)
+        ctx.create_timer(cfg.diagnostics_period_s, self.publish_diagnostics)
         ctx.logger.info(
             'simulated Touch X (%s) to %s:%d%s, %s',
             cfg.motion,
@@ -125,6 +137,19 @@ class TouchXSim(Node):
         if hand is not None:
             sample = RenderedSample(self.ctx.now_ns(), self.leader.rendered_force, hand.deflection)
             self.rendered.append(sample)
+
+    def publish_diagnostics(self) -> None:
+        """Publish the device's status: the sender's counters, the feedback ages, the rendered force."""
+        sender = self.leader.sender
+        values = sender.diagnostic_values()
+        if sender.connected:
+            level, message = Level.OK, f'streaming, {values["feedback"]} feedback received'
+        else:
+            level, message = Level.WARN, f'not connected to the bridge: {sender.last_error or "connecting"}'
+        ctx, cfg = self.ctx, self.config.sender
+        hardware_id = f'{cfg.host}:{cfg.port}'
+        status = diagnostic_status(self.NAME, level, message, values, hardware_id=hardware_id, msg=ctx.msg)
+        self._diag_pub.publish(diagnostic_array(ctx.now_ns(), [status], msg=ctx.msg))
 
 
 main = ros_main(TouchXSim)

@@ -3,7 +3,8 @@
 Frame: ``'TX' | version u8 | type u8 | length u16 | payload | CRC-32 u32``, little-endian,
 the CRC-32 (IEEE, as ``zlib.crc32``) over version, type, length and payload. The haptic PC
 sends HELLO, STATE and HEARTBEAT; the robot side answers HELLO_ACK and sends FEEDBACK and
-HEARTBEAT.
+HEARTBEAT. A FEEDBACK names the STATE it answers (``state_seq``); :class:`SentStates` turns that
+into the feedback's age on the sender's own clock.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ SEQ_MODULO = 1 << 32
 MAX_NAME_BYTES = 32
 #: Largest accepted deviation of a STATE quaternion's norm from 1.
 QUATERNION_NORM_TOLERANCE = 1e-2
+#: STATEs whose send time :class:`SentStates` keeps by default: 4 s at the Touch X's 1 kHz.
+SENT_STATES_KEPT = 4096
 
 HELLO = 0x01
 HELLO_ACK = 0x02
@@ -98,7 +101,7 @@ class State:
 
 @dataclass(frozen=True)
 class Feedback:
-    """Force to render on the stylus (N, haptic device frame); echoes the last state seq."""
+    """Force to render on the stylus (N, haptic device frame) and the STATE it answers (``state_seq``)."""
 
     seq: int
     state_seq: int
@@ -114,6 +117,44 @@ class Heartbeat:
 
 
 Message = Hello | HelloAck | State | Feedback | Heartbeat
+
+
+class SentStates:
+    """When each of the last ``capacity`` STATEs was sent, by sequence number.
+
+    A FEEDBACK names the STATE it answers; its age is the time since that STATE was sent,
+    on the sender's clock alone (the two sides' clocks are never compared). Pure: the caller
+    passes its clock's readings. The slots are allocated once, so recording a STATE at the
+    device rate allocates nothing; ``capacity`` is a power of two, so that they follow the
+    sequence across its wrap.
+    """
+
+    def __init__(self, capacity: int = SENT_STATES_KEPT) -> None:
+        if capacity < 1 or capacity & (capacity - 1):
+            raise ValueError(f'touch_x: SentStates capacity must be a power of two, got {capacity}')
+        self._seqs = [-1] * capacity
+        self._times = [0] * capacity
+
+    def clear(self) -> None:
+        """Forget every STATE (a new session)."""
+        n = len(self._seqs)
+        self._seqs[:] = [-1] * n
+
+    def record(self, seq: int, sent_ns: int) -> None:
+        """STATE ``seq`` was sent at ``sent_ns``."""
+        slot = seq % len(self._seqs)
+        self._seqs[slot] = seq
+        self._times[slot] = sent_ns
+
+    def sent_ns(self, seq: int) -> int | None:
+        """When STATE ``seq`` was sent, or None if it is not among the last ``capacity``."""
+        slot = seq % len(self._seqs)
+        return self._times[slot] if self._seqs[slot] == seq else None
+
+    def age_ns(self, feedback: Feedback, now_ns: int) -> int | None:
+        """How long ago the STATE that ``feedback`` answers was sent (None: not a STATE kept)."""
+        sent = self.sent_ns(feedback.state_seq)
+        return None if sent is None else now_ns - sent
 
 
 def negotiate(hello: Hello) -> int | None:

@@ -6,7 +6,9 @@ owns the rhythm. Connections from any other address than ``peer_host`` are refus
 counted. A new connection from the peer replaces the old one (a sender restart). A leader
 silent for ``stale_timeout_s`` is *stale*: nothing is returned, the diagnostics say ERROR,
 and the last sample is never handed out again. A peer silent for ``link_timeout_s`` or not
-reading what it is sent is dropped, so it can reconnect.
+reading what it is sent is dropped, so it can reconnect. Each FEEDBACK names the STATE it
+answers: the newest one received by the feedback's stamp (see :meth:`TouchXServer.send_feedback`),
+from which the haptic PC measures the feedback's age on its own clock.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import select
 import socket
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,6 +36,8 @@ from dafoes_ros.protocols.framing import seq_gap
 
 #: Log one bad frame in this many (all are counted).
 LOG_EVERY = 1000
+#: STATEs of a session whose receive time is kept, to name the one a FEEDBACK answers (1 s at 1 kHz).
+RECEIVED_KEPT = 1024
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,24 @@ class _Session:
         self.last_rx_ns = now_ns
         self.last_seq: int | None = None
         self.bad_frames = 0
+        #: (receive time, seq) of the recent STATEs, oldest first.
+        self.received: deque[tuple[int, int]] = deque(maxlen=RECEIVED_KEPT)
+
+    def answered_seq(self, stamp_ns: int | None) -> int:
+        """The STATE a FEEDBACK stamped ``stamp_ns`` answers: the newest received by then.
+
+        None: the newest received. A stamp older than every STATE kept names the oldest (the
+        feedback is at least that old); no STATE yet: 0.
+        """
+        received = self.received
+        if not received:
+            return 0
+        if stamp_ns is not None:
+            for received_ns, seq in reversed(received):
+                if received_ns <= stamp_ns:
+                    return seq
+            return received[0][1]
+        return received[-1][1]
 
 
 class TouchXServer(DeviceClient):
@@ -288,6 +311,7 @@ class TouchXServer(DeviceClient):
         session.decoder.version = version
         session.name = hello.name
         session.last_seq = None
+        session.received.clear()
         self._ever_connected = True
         self._send(session, proto.encode(proto.HelloAck(version), version))
         self.logger.info('touch_x: session v%d with %r at %d Hz', version, hello.name, hello.rate_hz)
@@ -304,6 +328,7 @@ class TouchXServer(DeviceClient):
         self.counters.inc('states')
         self._last_state = state
         self._last_state_ns = self._clock_ns()
+        session.received.append((self._last_state_ns, state.seq))
         if self._stale_reported:
             self.logger.info('touch_x: leader fresh again')
             self._stale_reported = False
@@ -339,8 +364,16 @@ class TouchXServer(DeviceClient):
         return self._tx_seq
 
     # -- sending -----------------------------------------------------------------------
-    def send_feedback(self, force: tuple[float, float, float]) -> tuple[float, float, float] | None:
+    def send_feedback(
+        self, force: tuple[float, float, float], *, stamp_ns: int | None = None
+    ) -> tuple[float, float, float] | None:
         """Queue force feedback (N) for the stylus, clamped to ``max_force_n``.
+
+        Args:
+            force: The force to render (N, haptic device frame).
+            stamp_ns: When the input this force was computed from was taken, on this server's
+                clock (the stamp of the estimate); the FEEDBACK names the newest STATE received
+                by then. None: the newest STATE received.
 
         Returns:
             The force actually sent, or None when no peer session is open (counted).
@@ -354,7 +387,7 @@ class TouchXServer(DeviceClient):
         if clamped:
             self.counters.inc('force_clamped')
             self.logger.debug('touch_x: feedback %s clamped to %s', force, sent)
-        state_seq = session.last_seq if session.last_seq is not None else 0
+        state_seq = session.answered_seq(stamp_ns)
         frame = proto.encode(proto.Feedback(self._next_seq(), state_seq, sent), session.version)
         if not self._send(session, frame):
             self.counters.inc('feedback_unsent')

@@ -10,9 +10,15 @@ Touch X is plugged into and run::
 read from the OpenHaptics wrapper (``hdGetDoublev(HD_CURRENT_TRANSFORM)`` and friends);
 ``--force-hook`` one taking the force ``(fx, fy, fz)`` in N for ``hdSetDoublev(HD_CURRENT_FORCE)``.
 Without hooks a demo motion (or ``--csv`` replay) is streamed. The force handed to the hook
-falls to zero whenever feedback is older than ``feedback_timeout_s`` or the link is down; every
+falls to zero whenever the last feedback arrived over ``feedback_timeout_s`` ago or the link is down; every
 step it goes through the passivity controller (:mod:`dafoes_ros.core.passivity`, at the sample
 rate, on the stylus velocity; ``--no-passivity`` turns it off) and the ``max_force_n`` clamp.
+Each FEEDBACK's age, from the STATE it answers leaving to its arrival (on this side's clock,
+:mod:`~dafoes_ros.devices.touch_x.feedback_age`), is kept: :meth:`TouchXSender.diagnostic_values`
+reports its quantiles, the FEEDBACKs older than ``feedback_timeout_s`` on arrival
+(``feedback_stale``; rendered all the same, the timeout runs from their arrival) and those
+answering no STATE it still knows (``feedback_unmatched``), with the largest force commanded and
+the force rendered, now and at most so far.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import math
 import sys
 import threading
 import time
@@ -29,6 +36,7 @@ from typing import Any
 
 from dafoes_ros.core.passivity import PassivityConfig, PassivityController
 from dafoes_ros.devices.link import Backoff, Counters, TcpLink, Worker, require_positive_fields
+from dafoes_ros.devices.touch_x.feedback_age import FeedbackAges
 from dafoes_ros.devices.touch_x.motion import HapticSample, Vec3, demo_motion, load_csv
 from dafoes_ros.errors import DafoesError, DeviceError, ParameterError
 from dafoes_ros.protocols import touch_x as proto
@@ -109,6 +117,9 @@ class TouchXSender:
         self._feedback: proto.Feedback | None = None
         self._feedback_ns = 0
         self._position: Vec3 | None = None
+        #: When each recent STATE of this session was sent (clock_ns), and the ages of the feedback.
+        self.sent_states = proto.SentStates()
+        self.feedback_ages = FeedbackAges()
         self.passivity = PassivityController(
             PassivityConfig(
                 enabled=config.passivity,
@@ -119,12 +130,16 @@ class TouchXSender:
             )
         )
         self.version: int | None = None
-        #: The force rendered after the last step.
+        #: The force rendered after the last step, and the largest magnitude rendered so far (N).
         self.force: Vec3 = ZERO
+        self.force_max_n = 0.0
+        #: The largest force magnitude a FEEDBACK commanded so far (N, before the passivity controller).
+        self.feedback_force_max_n = 0.0
         self.last_error = ''
         self.counters = Counters(
             ('connects', 'connect_failures', 'connection_losses', 'states_sent', 'invalid_samples',
-             'feedback', 'bad_frames', 'force_clamped', 'force_damped')
+             'feedback', 'feedback_stale', 'feedback_unmatched', 'bad_frames', 'force_clamped',
+             'force_damped')
         )  # fmt: skip
         self._worker = Worker('touch_x-sender', self.run)
 
@@ -165,6 +180,7 @@ class TouchXSender:
         self.version = None
         self._feedback = None
         self._position = None
+        self.sent_states.clear()
         self.passivity.reset()
         self._last_rx_ns = self._clock_ns()
         hello = proto.Hello(
@@ -224,7 +240,7 @@ class TouchXSender:
             try:
                 self._receive(link, now)
                 if self.version is not None:
-                    sent = self._send_state(link)
+                    sent = self._send_state(link, now)
             except DeviceError as exc:
                 self._lost(str(exc))
         self._render(now)
@@ -247,6 +263,8 @@ class TouchXSender:
                 self._on_ack(msg)
             elif isinstance(msg, proto.Feedback):
                 self.counters.inc('feedback')
+                self._age(msg, now_ns)
+                self.feedback_force_max_n = max(self.feedback_force_max_n, math.hypot(*msg.force))
                 self._feedback = msg
                 self._feedback_ns = now_ns
                 if self.on_feedback is not None:
@@ -262,6 +280,15 @@ class TouchXSender:
                 f'touch_x sender: bridge silent for more than {self.config.link_timeout_s} s'
             )
 
+    def _age(self, feedback: proto.Feedback, now_ns: int) -> None:
+        age = self.sent_states.age_ns(feedback, now_ns)
+        if age is None:
+            self.counters.inc('feedback_unmatched')
+            return
+        self.feedback_ages.add(age)
+        if age > self.config.feedback_timeout_s * 1e9:
+            self.counters.inc('feedback_stale')
+
     def _on_ack(self, ack: proto.HelloAck) -> None:
         if ack.status != proto.ACK_ACCEPTED or ack.version not in proto.SUPPORTED_VERSIONS:
             raise TouchXLinkError(
@@ -274,7 +301,7 @@ class TouchXSender:
         where = f'{self.config.host}:{self.config.port}'
         self.logger.info('touch_x sender: session v%d with the bridge at %s', ack.version, where)
 
-    def _send_state(self, link: TcpLink) -> proto.State | None:
+    def _send_state(self, link: TcpLink, now_ns: int) -> proto.State | None:
         sample = self.source()
         state = proto.State(
             self._seq, self._stamp_ns(), sample.buttons, sample.position, sample.orientation, sample.joints
@@ -286,6 +313,7 @@ class TouchXSender:
             self.logger.error('touch_x sender: sample not sent: %s', exc)
             return None
         link.queue(frame)
+        self.sent_states.record(state.seq, now_ns)
         self._position = sample.position
         self._seq = (self._seq + 1) % proto.SEQ_MODULO
         self.counters.inc('states_sent')
@@ -302,8 +330,19 @@ class TouchXSender:
             if self.passivity.counts[event] > before[event]:
                 self.counters.inc(f'force_{event}')
         self.force = force
+        self.force_max_n = max(self.force_max_n, math.hypot(*force))
         if self.apply_force is not None:
             self.apply_force(force)
+
+    def diagnostic_values(self) -> dict[str, object]:
+        """The counters, the feedback ages (:meth:`FeedbackAges.snapshot`), the largest force commanded
+        and the force rendered now and at most (N)."""
+        values: dict[str, object] = {'connected': self.connected, **self.counters.snapshot()}
+        values.update(self.feedback_ages.snapshot())
+        values['feedback_force_max_N'] = f'{self.feedback_force_max_n:.4f}'
+        values['rendered_force_N'] = ' '.join(f'{v:.4f}' for v in self.force)
+        values['rendered_force_max_N'] = f'{self.force_max_n:.4f}'
+        return values
 
     def run(self, stop: threading.Event, *, duration_s: float = 0.0) -> None:
         """Step at ``rate_hz`` of wall time until ``stop`` is set (or ``duration_s`` passed).
