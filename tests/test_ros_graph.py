@@ -71,6 +71,14 @@ RVIT = os.environ.get('DAFOES_GRAPH_RVIT', '0') == '1'
 TOUCH_X_SIM_RATE_HZ = 250.0
 #: The model the graph estimates with: the shipped R-ViT (models/README.md).
 SHIPPED_RVIT = ROOT / 'models' / 'rvit-mixed.pt'
+#: A quarter of the rig's frame size: the functional checks are the same, and the bag stays
+#: small (full frames and 5-minute runs: benchmarks/bench_ros_graph.py).
+SMALL_CAMERA = {'width': 320, 'height': 240, 'cx': 159.5, 'cy': 119.5}
+# The simulated Touch X sends at 250 Hz, not the device's 1 kHz: the bridge publishes the newest
+# sample at 200 Hz either way, and at 1 kHz the Python stand-in and its decoding take a third of
+# this machine's 2 cores at real-time priority (a peer stands in for another machine; it is
+# not what is under test). benchmarks/bench_ros_graph.py runs it at 1 kHz.
+SIM_HAPTIC = {'sender': {'rate_hz': TOUCH_X_SIM_RATE_HZ}}
 
 
 @pytest.fixture(scope='module')
@@ -92,6 +100,13 @@ def rcnn_checkpoint(directory: Path) -> Path:
     return write_checkpoint(directory, 'rcnn', visual=VisualConfig(crop=200, size=32, zoom=1.5))
 
 
+def start_estimator(graph: Graph, overlay: Path) -> Process:
+    """``force_estimator`` in a process of its own at :data:`ESTIMATOR_NICE`, as the launch file starts it."""
+    niced = ('--nice', str(ESTIMATOR_NICE))
+    return graph.start('force_estimator', 'compose', 'force_estimator', *niced,
+                       params=node_params('force_estimator', overlay))  # fmt: skip
+
+
 @pytest.fixture(scope='module')
 def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     """Run the simulated graph once as the launch file does — recorder, estimator (niced), camera
@@ -100,16 +115,8 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
     refused = realtime_allowed()
     if refused is not None:
         print(f'real-time priority refused here ({refused}): the graph runs without the CPU hogs')
-    # A quarter of the rig's frame size: the functional checks are the same, and the bag stays
-    # small (full frames and 5-minute runs: benchmarks/bench_ros_graph.py).
-    camera = {'camera': {'width': 320, 'height': 240, 'cx': 159.5, 'cy': 119.5}}
-    # The simulated Touch X sends at 250 Hz, not the device's 1 kHz: the bridge publishes the newest
-    # sample at 200 Hz either way, and at 1 kHz the Python stand-in and its decoding take a third of
-    # this machine's 2 cores at real-time priority (a peer stands in for another machine; it is
-    # not what is under test). benchmarks/bench_ros_graph.py runs it at 1 kHz.
-    haptic = {'sender': {'rate_hz': TOUCH_X_SIM_RATE_HZ}}
     model = SHIPPED_RVIT if RVIT else rcnn_checkpoint(work)
-    overlay = sim_overlay(work, model, camera=camera, touch_x_sim=haptic)
+    overlay = sim_overlay(work, model, camera={'camera': SMALL_CAMERA}, touch_x_sim=SIM_HAPTIC)
     probe_out = work / 'probe.json'
     live = LiveProbe(probe_out)
     hogs = []
@@ -128,14 +135,7 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
             # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
             # latched sample (and the recorder is the camera's first subscriber, so the bag holds
             # every frame the camera published).
-            estimator = graph.start(
-                'force_estimator',
-                'compose',
-                'force_estimator',
-                '--nice',
-                str(ESTIMATOR_NICE),
-                params=node_params('force_estimator', overlay),
-            )
+            estimator = start_estimator(graph, overlay)
             estimating = wait_for(lambda: live.arrivals('/force/estimated') >= 50, 120)
             def cycles() -> int:
                 return int(live.status('teleop').get('loop_cycles', 0))
@@ -336,3 +336,62 @@ def test_teleop_started_before_its_controller_configures_once_it_is_up_and_recon
     assert int(live.status('teleop').get('hold_not_connected', '0')) > 0  # held while the link was down
     assert graph.dead() == ['elfin_sim (exit 0)']
     assert graph.stop(probe) == 0
+
+
+# -- the closed haptic loop ------------------------------------------------------------------
+
+#: FEEDBACKs the simulated Touch X must have received before the loop is judged (5 s at 200 Hz).
+FEEDBACK_COUNT = 1000
+#: Bounds on the feedback's age at the device, from a STATE leaving the Touch X to the FEEDBACK
+#: that answers it arriving there (the bridge, teleop, the estimator, two DDS hops, the TCP link
+#: both ways): the median within the estimator's own staleness bound (feedback.stale_timeout_s,
+#: 50 ms: an older estimate renders zero there), the p99 within the device's (the sender's
+#: feedback_timeout_s, 100 ms). Measured on this 2-core machine with the whole graph, over seven
+#: runs of about 1000 FEEDBACKs: median 12-20 ms, p99 20-68 ms, max 28-348 ms (one stall); the
+#: tail is the estimates the estimator itself found stale, sent as zeros with their stamp.
+FEEDBACK_AGE_P50_MS = 50.0
+FEEDBACK_AGE_P99_MS = 100.0
+#: What the estimator renders at most (config/force_estimator.yaml: feedback.max_force_n), and the
+#: device's own clamp (config/touch_x_sim.yaml: sender.max_force_n).
+FEEDBACK_MAX_N = 1.5
+DEVICE_MAX_N = 3.0
+
+
+def test_the_force_feedback_reaches_the_touch_x_fresh_and_within_its_clamp(graph: Graph) -> None:
+    # The rig graph with feedback on: every estimate goes back to the simulated Touch X, scaled up
+    # so that the estimator's 1.5 N clamp acts (the bridge and the device clamp at 3 N only).
+    model = rcnn_checkpoint(graph.workdir)
+    estimator = {'feedback_enabled': True, 'feedback': {'scale': 2.0}}
+    overlay = sim_overlay(graph.workdir, model, camera={'camera': SMALL_CAMERA}, touch_x_sim=SIM_HAPTIC,
+                          force_estimator=estimator)  # fmt: skip
+    probe_out = graph.workdir / 'probe.json'
+    live = LiveProbe(probe_out)
+    graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(probe_out), '/diagnostics')
+    assert wait_for(lambda: live.snapshot()['arrivals'] != {}, 30)
+    start_group(graph, 'rig', RIG_NODES, 'composed', overlay, nice=RIG_NICE)
+    graph.start('camera', 'camera', params=node_params('camera', overlay))
+    start_peers(graph, overlay)
+    start_estimator(graph, overlay)
+
+    def device() -> dict[str, str]:
+        return live.status('touch_x_sim')
+
+    arrived = wait_for(lambda: int(device().get('feedback', 0)) >= FEEDBACK_COUNT, 90)
+    values, estimated = device(), live.status('force_estimator')
+    assert arrived, (values, estimated, graph.dead())
+    ages = {k: values[k] for k in values if k.startswith('feedback_age')}
+    print('feedback at the Touch X:', ages, {k: values[k] for k in ('feedback', 'feedback_stale')})
+    print('estimator feedback:', {k: v for k, v in estimated.items() if k.startswith('feedback_')})
+    print('rendered:', {k: v for k, v in values.items() if k.endswith('_N')})
+    assert int(values['feedback_unmatched']) == 0  # every FEEDBACK names a STATE the device sent
+    assert int(values['feedback_age_samples']) >= FEEDBACK_COUNT
+    assert float(values['feedback_age_p50_ms']) < FEEDBACK_AGE_P50_MS, ages
+    assert float(values['feedback_age_p99_ms']) < FEEDBACK_AGE_P99_MS, ages
+    assert int(estimated.get('feedback_clamped', 0)) > 0  # the clamp acted ...
+    assert 0.0 < float(values['feedback_force_max_N']) <= FEEDBACK_MAX_N + 1e-4  # ... and held to the device
+    # What the device renders is the command through its passivity controller, whose dampers act
+    # along the stylus velocity (the demo square moves it): more than the command while it moves,
+    # up to the device's own clamp.
+    assert 0.0 < float(values['rendered_force_max_N']) <= DEVICE_MAX_N + 1e-4
+    assert graph.dead() == []
+    assert all(code == 0 for code in graph.stop_all().values())
