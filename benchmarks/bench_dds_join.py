@@ -19,6 +19,7 @@ Variants (each with no joiners, clean joiners and killed joiners, in one run):
 Run (the ROS environment of ``make ros-env``)::
 
     python benchmarks/bench_dds_join.py [--seconds 15] [--interval 1.0] [--variants shm udp shm-async]
+        [--joiners none clean killed] [--repeat 1]
 
 It prints one row per variant and joiner mode: publish() p50 / p99 / max, the calls over 5 ms and
 over 100 ms, the longest gap between two messages at the subscriber, and the messages it lost
@@ -139,7 +140,9 @@ def run_joiner() -> None:
     while not got and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
     print('joined', flush=True)
-    time.sleep(60.0)  # until the parent ends it
+    while rclpy.ok():  # until the parent ends it (SIGINT: rclpy shuts the context down)
+        rclpy.spin_once(node, timeout_sec=0.1)
+    node.destroy_node()
 
 
 def _role(env: dict[str, str], *args: str) -> subprocess.Popen[bytes]:
@@ -192,6 +195,7 @@ def main() -> None:
                         choices=['shm', 'udp', 'shm-async'])
     parser.add_argument('--joiners', nargs='+', default=['none', 'clean', 'killed'],
                         choices=['none', 'clean', 'killed'])
+    parser.add_argument('--repeat', type=int, default=1, help='rows per variant and joiner mode (default 1)')
     parser.add_argument('--role', nargs='+', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.role:
@@ -213,7 +217,7 @@ def main() -> None:
               '| subscriber longest gap (ms) | lost in between / after the last received |')
         print('|---|---|---|---|---|---|---|---|---|')
         for variant in args.variants:
-            for joiners in args.joiners:
+            for joiners in [mode for mode in args.joiners for _ in range(args.repeat)]:
                 env = ros_environment(free_domain_id())
                 if variant == 'udp':
                     env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(work / 'udp.xml')
