@@ -8,7 +8,9 @@ cleanly (``rclpy.shutdown``) or killed (SIGKILL, leaving its shared-memory port 
 crashed node does). Fast DDS checks a shared-memory port's listeners with a timeout
 (``healthy_check_timeout_ms``) when it cannot push to it, which a synchronous publish waits on.
 
-Variants (each with no joiners, clean joiners and killed joiners, in one run):
+Variants (each with no joiners, clean joiners and killed joiners, in one run; the discovery range
+``SUBNET`` by default: under ``LOCALHOST`` rmw_fastrtps adds a shared-memory transport of its own
+to whatever the profile says, as the segments in ``/dev/shm`` show):
 
 * ``shm``: the project's ``config/fastdds.xml`` (shared memory with a 16 MiB segment + UDPv4),
   synchronous publication (rmw_fastrtps' default);
@@ -195,6 +197,9 @@ def main() -> None:
                         choices=['shm', 'udp', 'shm-async'])
     parser.add_argument('--joiners', nargs='+', default=['none', 'clean', 'killed'],
                         choices=['none', 'clean', 'killed'])
+    parser.add_argument('--discovery-range', default='SUBNET', choices=['SUBNET', 'LOCALHOST'],
+                        help='ROS_AUTOMATIC_DISCOVERY_RANGE (default SUBNET, a rig PC\'s default; under '
+                             'LOCALHOST rmw_fastrtps adds shared memory of its own: "udp" is not UDP only)')
     parser.add_argument('--repeat', type=int, default=1, help='rows per variant and joiner mode (default 1)')
     parser.add_argument('--role', nargs='+', help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -212,13 +217,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix='bench_dds_join_') as tmp:
         work = Path(tmp)
         (work / 'udp.xml').write_text(UDP_PROFILE)
-        print(f'load average at start: {os.getloadavg()[0]:.1f} (cores: {os.cpu_count()})')
+        print(f'load average at start: {os.getloadavg()[0]:.1f} (cores: {os.cpu_count()}); '
+              f'discovery range {args.discovery_range}')
         print('| variant | joiners | joined | publishes | publish() p50 / p99 / max (ms) | > 5 ms | > 100 ms '
               '| subscriber longest gap (ms) | lost in between / after the last received |')
         print('|---|---|---|---|---|---|---|---|---|')
         for variant in args.variants:
             for joiners in [mode for mode in args.joiners for _ in range(args.repeat)]:
                 env = ros_environment(free_domain_id())
+                env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = args.discovery_range
                 if variant == 'udp':
                     env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(work / 'udp.xml')
                 else:
