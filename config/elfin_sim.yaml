@@ -8,7 +8,7 @@ elfin_sim:
     step_period_s: 0.001            # the simulation advances this much per step
     realtime_priority: 45           # SCHED_FIFO of its threads under ros2 run, if granted (0: ask nothing)
     diagnostics_topic: /diagnostics
-    diagnostics_period_s: 1.0       # status `elfin_sim`: servo timeouts, longest push gap, gap counts
+    diagnostics_period_s: 1.0       # status `elfin_sim`: pushes, servo timeouts, push gaps, joints
     sim:
       min_servo_time_s: 0.001  # 0.015 reproduces old firmware, which rejects the 5 ms cycle
       max_servo_time_s: 1.0

@@ -168,3 +168,22 @@ def test_the_node_publishes_its_servo_timeouts_on_diagnostics_every_second() -> 
         host.run_for(1.0)
         assert len(monitor.statuses) == 2 and monitor.statuses[-1].level == Level.OK
         assert monitor.values()['servo_timeouts'] == '1'
+
+
+def test_the_node_publishes_its_pushes_time_and_joints_moving_toward_the_target_then_held() -> None:
+    target = (0.5, -0.5, 0.5, -0.5, 0.5, -0.5)
+    with InProcessHost() as host:
+        node = host.add_node(ElfinSim, parameters={'port': 0})
+        monitor = host.add_node(Monitor)
+        with client_of(node.controller, servo_period_s=0.005) as client:
+            client.start_servo()
+            client.push_servo_j(target)
+            host.run_for(0.005)
+            assert node.controller.target_rad() == pytest.approx(target, abs=1e-6)
+            host.run_for(0.995)  # no further push: online control ends 2 cycles later, the arm holds
+        values = monitor.values()
+    assert values['pushes'] == '1' and values['mode'] == 'idle'
+    assert float(values['time_s']) == pytest.approx(1.0, abs=0.0015)  # the simulated seconds, to a step
+    joints = [float(q) for q in values['joints_rad'].split()]
+    assert [float(q) for q in values['target_rad'].split()] == joints  # held where servo ended
+    assert all(0.0 < q / t < 0.1 for q, t in zip(joints, target, strict=True))  # moved toward it, briefly

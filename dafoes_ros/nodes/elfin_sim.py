@@ -11,8 +11,9 @@ scheduling; granted or refused, it is logged) so that a loaded machine does not 
 miss a timeout a real controller would see.
 
 Every ``diagnostics_period_s`` it publishes its status ``elfin_sim`` on ``diagnostics_topic``:
-the mode, the servo timeouts, the longest gap between ``PushServoJ`` and the counts of gaps
-over 1, 1.5 and 2 servo cycles (:meth:`~dafoes_ros.devices.elfin.sim.ElfinSimController.diagnostic_values`);
+the mode, the ``PushServoJ`` accepted (``pushes``), the servo timeouts, the longest gap between
+``PushServoJ`` and the counts of gaps over 1, 1.5 and 2 servo cycles, the simulated time and the
+joints and their target (:meth:`~dafoes_ros.devices.elfin.sim.ElfinSimController.diagnostic_values`);
 WARN when online control ended by a timeout since the last report.
 """
 

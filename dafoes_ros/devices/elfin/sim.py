@@ -252,13 +252,17 @@ class ElfinSimController(LoopbackServer):
             return tuple(self._target.tolist())
 
     def diagnostic_values(self) -> dict[str, object]:
-        """Mode, servo period and timing, the longest push gap, connections and every counter."""
+        """Mode, servo period and timing, the longest push gap, the simulated time, the joints and
+        their target (rad, space-separated), connections and every counter."""
         with self._state_lock:
             values: dict[str, object] = {
                 'mode': self._mode,
                 'servo_time_s': self._servo_time,
                 'servo_clock': self.servo_clock,
                 'max_push_gap_s': f'{self.max_push_gap_s:.4f}',
+                'time_s': f'{self._time:.4f}',
+                'joints_rad': ' '.join(f'{q:.6f}' for q in self._q),
+                'target_rad': ' '.join(f'{q:.6f}' for q in self._target),
             }
         values['connections'] = self.connections
         values.update(self.counters.snapshot())
