@@ -254,6 +254,7 @@ def sim_overlay(workdir: Path, checkpoint: Path | None, **sections: dict[str, ob
     overlay: dict[str, dict[str, object]] = {
         'elfin_sim': {'port': elfin},
         'teleop': {'elfin': {'port': elfin}},
+        'elfin_driver': {'elfin': {'port': elfin}},
         'ft_sim': {'port': ft},
         'ft_sensor': {'sensor': {'host': '127.0.0.1', 'port': ft}},
         'touch_x_bridge': {'server': {'port': haptic}},

@@ -338,6 +338,103 @@ def test_teleop_started_before_its_controller_configures_once_it_is_up_and_recon
     assert graph.stop(probe) == 0
 
 
+# -- the managed Elfin3 driver ----------------------------------------------------------------
+
+#: The target the commander publishes (rad), and how fast the simulated controller moves its
+#: joints (rad/s): 13 s or more from the home pose of config/sim.yaml, so that the arm is still on
+#: its way when the driver is deactivated and holds short of the target.
+DRIVER_TARGET = np.array([0.3, 0.4, 1.4, -0.3, 1.8, 0.3])
+SLOW_ELFIN_SIM = {'sim': {'max_velocity_rad_s': [0.02] * 6}, 'diagnostics_period_s': 0.25}
+
+
+def _rad(status: dict[str, str], key: str) -> np.ndarray:
+    """A joint vector of the simulated controller's status (``joints_rad``, ``target_rad``)."""
+    return np.array([float(q) for q in status[key].split()])
+
+
+def _lifecycle(graph: Graph, *transitions: str) -> list[str]:
+    """Run the installed ``lifecycle elfin_driver TRANSITION...`` to its end (exit status 0); its lines."""
+    run = graph.start(f'lifecycle_{"_".join(transitions)}', 'lifecycle', 'elfin_driver', *transitions)
+    assert run.popen.wait(60) == 0, run.text()
+    return run.text().splitlines()
+
+
+def test_the_elfin_driver_servos_only_while_active_as_the_lifecycle_command_sets_it(graph: Graph) -> None:
+    # launch/elfin_driver.launch.py sim:=true with autostart off: the driver waits unconfigured
+    # while a controller of the user's own already publishes a target; `lifecycle` drives it.
+    commander = {'positions': DRIVER_TARGET.tolist(), 'rate_hz': 50.0}
+    driver_params = {'autostart': False, 'diagnostics_period_s': 0.25}
+    overlay = sim_overlay(graph.workdir, None, elfin_sim=SLOW_ELFIN_SIM, elfin_driver=driver_params,
+                          servo_commander=commander)  # fmt: skip
+    probe_out = graph.workdir / 'probe.json'
+    live = LiveProbe(probe_out)
+    joint_states = '/robot/joint_states'
+    probe = str(ROOT / 'tests' / 'rosgraph_probe.py')
+    graph.start('probe', probe, str(probe_out), '/diagnostics', joint_states)
+    assert wait_for(lambda: live.snapshot()['arrivals'] != {}, 30)
+    graph.start('elfin_sim', 'elfin_sim', params=node_params('elfin_sim', overlay))
+    driver_process = graph.start('elfin_driver', 'elfin_driver', params=node_params('elfin_driver', overlay))
+
+    def driver() -> dict[str, str]:
+        return live.status('elfin3')
+
+    def sim() -> dict[str, str]:
+        return live.status('elfin_sim')
+
+    assert wait_for(lambda: driver().get('lifecycle') == 'unconfigured' and sim() != {}, 60), graph.dead()
+    home = _rad(sim(), 'joints_rad')
+    graph.start('servo_commander', str(ROOT / 'tests' / 'rosgraph_commander.py'), params=[overlay])
+    # not configured: the commands are counted, never pushed; the controller is not even connected
+    assert wait_for(lambda: int(driver().get('inactive_commands', 0)) >= 10, 30), driver()
+    unconfigured, idle = driver(), sim()
+    assert unconfigured['lifecycle'] == 'unconfigured'
+    assert unconfigured['commands'] == unconfigured['inactive_commands']
+    assert unconfigured['servo_pushes'] == '0' and live.arrivals(joint_states) == 0
+    assert idle['pushes'] == '0' and idle['connections'] == '0' and idle['mode'] == 'idle'
+    assert _rad(idle, 'joints_rad').tolist() == home.tolist()
+
+    assert '/elfin_driver: active' in _lifecycle(graph, 'configure', 'activate')
+
+    def servoing() -> bool:  # the target reached the controller, and the arm is on its way
+        status = sim()
+        if status.get('mode') != 'servo':
+            return False
+        on_its_way = np.abs(_rad(status, 'joints_rad') - home).max() > 0.01
+        return on_its_way and np.allclose(_rad(status, 'target_rad'), DRIVER_TARGET, atol=1e-4)
+
+    assert wait_for(servoing, 30), (sim(), driver())
+    assert driver()['lifecycle'] == 'active' and live.arrivals(joint_states) > 0
+    progress = (_rad(sim(), 'joints_rad') - home) / (DRIVER_TARGET - home)
+    assert ((progress > 0) & (progress < 1)).all(), progress  # every joint towards its target
+
+    assert '/elfin_driver: inactive' in _lifecycle(graph, 'deactivate')
+
+    def settled() -> bool:  # every push the driver made arrived, and the controller left online control
+        d, s = driver(), sim()
+        arrived = d.get('servo_pushes') == s.get('pushes')
+        return arrived and d.get('lifecycle') == 'inactive' and s.get('mode') == 'idle'
+
+    assert wait_for(settled, 30), (sim(), driver())
+    held, inactive = sim(), driver()
+    # a second later (the controller's own clock) and with more commands received: no push, no motion
+    assert wait_for(lambda: float(sim()['time_s']) > float(held['time_s']) + 1.0, 30)
+    more = int(inactive['inactive_commands']) + 10
+    assert wait_for(lambda: int(driver()['inactive_commands']) >= more, 30), driver()
+    later, still = sim(), driver()
+    assert later['pushes'] == held['pushes'] == still['servo_pushes'], (later, still)
+    assert later['mode'] == 'idle'
+    assert _rad(later, 'joints_rad').tolist() == _rad(held, 'joints_rad').tolist()  # the arm holds ...
+    progress = (_rad(later, 'joints_rad') - home) / (DRIVER_TARGET - home)
+    assert ((progress > 0) & (progress < 0.9)).all(), progress  # ... short of the target
+
+    assert _lifecycle(graph, 'get')[-1] == '/elfin_driver: inactive'
+    assert 'Traceback' not in driver_process.text()
+    stopped = graph.stop_all()  # the lifecycle commands ended with 0 already
+    assert stopped == dict.fromkeys(stopped, 0), stopped
+    measured = json.loads(probe_out.read_text())['values'][joint_states][-1]
+    assert measured == pytest.approx(_rad(later, 'joints_rad'), abs=1e-4)  # still published, held
+
+
 # -- the closed haptic loop ------------------------------------------------------------------
 
 #: FEEDBACKs the simulated Touch X must have received before the loop is judged (5 s at 200 Hz).
