@@ -16,11 +16,13 @@ to whatever the profile says, as the segments in ``/dev/shm`` show):
   synchronous publication (rmw_fastrtps' default);
 * ``udp``: UDPv4 only (a profile written here);
 * ``shm-async``: ``config/fastdds.xml`` with ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``
-  (the publish hands the sample to Fast DDS's own thread).
+  (the publish hands the sample to Fast DDS's own thread);
+* ``shm-check50``: ``config/fastdds.xml`` with the shared-memory port health check shortened from
+  Fast DDS's 1000 ms to 50 ms (``healthy_check_timeout_ms``).
 
 Run (the ROS environment of ``make ros-env``)::
 
-    python benchmarks/bench_dds_join.py [--seconds 15] [--interval 1.0] [--variants shm udp shm-async]
+    python benchmarks/bench_dds_join.py [--seconds 15] [--interval 1.0] [--variants shm udp ...]
         [--joiners none clean killed] [--repeat 1]
 
 It prints one row per variant and joiner mode: publish() p50 / p99 / max, the calls over 5 ms and
@@ -49,6 +51,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / 'tests')]
 from tests.rosgraph import CONFIG, free_domain_id, missing_environment, ros_environment  # noqa: E402
 
 TOPIC = '/bench/state'
+VARIANTS = ('shm', 'udp', 'shm-async', 'shm-check50')
 PERIOD_S = 0.005
 UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -193,8 +196,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=15.0, help='per row (default 15)')
     parser.add_argument('--interval', type=float, default=1.0, help='seconds between joiners (default 1)')
-    parser.add_argument('--variants', nargs='+', default=['shm', 'udp', 'shm-async'],
-                        choices=['shm', 'udp', 'shm-async'])
+    parser.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
     parser.add_argument('--joiners', nargs='+', default=['none', 'clean', 'killed'],
                         choices=['none', 'clean', 'killed'])
     parser.add_argument('--discovery-range', default='SUBNET', choices=['SUBNET', 'LOCALHOST'],
@@ -217,6 +219,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix='bench_dds_join_') as tmp:
         work = Path(tmp)
         (work / 'udp.xml').write_text(UDP_PROFILE)
+        shm = (CONFIG / 'fastdds.xml').read_text()
+        marker = '</port_queue_capacity>'
+        assert marker in shm, 'config/fastdds.xml has no shared-memory port_queue_capacity to extend'
+        (work / 'check50.xml').write_text(
+            shm.replace(marker, marker + '\n        <healthy_check_timeout_ms>50</healthy_check_timeout_ms>'))
+        profiles = {'udp': work / 'udp.xml', 'shm-check50': work / 'check50.xml'}
         print(f'load average at start: {os.getloadavg()[0]:.1f} (cores: {os.cpu_count()}); '
               f'discovery range {args.discovery_range}')
         print('| variant | joiners | joined | publishes | publish() p50 / p99 / max (ms) | > 5 ms | > 100 ms '
@@ -226,10 +234,7 @@ def main() -> None:
             for joiners in [mode for mode in args.joiners for _ in range(args.repeat)]:
                 env = ros_environment(free_domain_id())
                 env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = args.discovery_range
-                if variant == 'udp':
-                    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(work / 'udp.xml')
-                else:
-                    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(CONFIG / 'fastdds.xml')
+                env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profiles.get(variant, CONFIG / 'fastdds.xml'))
                 if variant == 'shm-async':
                     env['RMW_FASTRTPS_PUBLICATION_MODE'] = 'ASYNCHRONOUS'
                 r = measure(env, args.seconds, args.interval, joiners, work)
