@@ -12,13 +12,12 @@ Variants (each with no joiners, clean joiners and killed joiners, in one run; th
 ``SUBNET`` by default: under ``LOCALHOST`` rmw_fastrtps adds a shared-memory transport of its own
 to whatever the profile says, as the segments in ``/dev/shm`` show):
 
-* ``shm``: the project's ``config/fastdds.xml`` (shared memory with a 16 MiB segment + UDPv4),
-  synchronous publication (rmw_fastrtps' default);
+* ``shm``: the project's ``config/fastdds.xml`` (shared memory with a 16 MiB segment and a 50 ms
+  port health check, + UDPv4), synchronous publication (rmw_fastrtps' default);
+* ``shm-check1000``: the same with Fast DDS's default port health check, 1000 ms;
 * ``udp``: UDPv4 only (a profile written here);
-* ``shm-async``: ``config/fastdds.xml`` with ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``
-  (the publish hands the sample to Fast DDS's own thread);
-* ``shm-check50``: ``config/fastdds.xml`` with the shared-memory port health check shortened from
-  Fast DDS's 1000 ms to 50 ms (``healthy_check_timeout_ms``).
+* ``shm-async``: ``shm-check1000`` with ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS`` (the
+  publish hands the sample to Fast DDS's own thread).
 
 Run (the ROS environment of ``make ros-env``)::
 
@@ -36,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -51,7 +51,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / 'tests')]
 from tests.rosgraph import CONFIG, free_domain_id, missing_environment, ros_environment  # noqa: E402
 
 TOPIC = '/bench/state'
-VARIANTS = ('shm', 'udp', 'shm-async', 'shm-check50')
+VARIANTS = ('shm', 'shm-check1000', 'udp', 'shm-async')
 PERIOD_S = 0.005
 UDP_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -219,12 +219,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix='bench_dds_join_') as tmp:
         work = Path(tmp)
         (work / 'udp.xml').write_text(UDP_PROFILE)
-        shm = (CONFIG / 'fastdds.xml').read_text()
-        marker = '</port_queue_capacity>'
-        assert marker in shm, 'config/fastdds.xml has no shared-memory port_queue_capacity to extend'
-        (work / 'check50.xml').write_text(
-            shm.replace(marker, marker + '\n        <healthy_check_timeout_ms>50</healthy_check_timeout_ms>'))
-        profiles = {'udp': work / 'udp.xml', 'shm-check50': work / 'check50.xml'}
+        shipped, check = (CONFIG / 'fastdds.xml').read_text(), re.compile(r'<healthy_check_timeout_ms>\d+<')
+        if not check.search(shipped):
+            sys.exit('bench_dds_join: config/fastdds.xml sets no healthy_check_timeout_ms')
+        (work / 'check1000.xml').write_text(check.sub('<healthy_check_timeout_ms>1000<', shipped))
+        profiles = {'udp': work / 'udp.xml', 'shm-check1000': work / 'check1000.xml',
+                    'shm-async': work / 'check1000.xml'}
         print(f'load average at start: {os.getloadavg()[0]:.1f} (cores: {os.cpu_count()}); '
               f'discovery range {args.discovery_range}')
         print('| variant | joiners | joined | publishes | publish() p50 / p99 / max (ms) | > 5 ms | > 100 ms '

@@ -9,10 +9,20 @@
     fragments, each a copy and a system call. 16 MiB holds a dozen frames in flight.
   * UDPv4 stays for discovery and for peers on other machines.
 
-  Publication stays synchronous (rmw_fastrtps' default): the servo loop never publishes (teleop
-  hands its state to the executor through a queue), so a publish that waits, e.g. on the SHM
-  port health check when a new participant joins, delays the executor, never a servo cycle.
-  docs/realtime.md has the A/B measurements behind these choices.
+  * The shared-memory port health check shortened from Fast DDS's 1000 ms to 50 ms
+    (healthy_check_timeout_ms). When a process dies without closing its port (a crash, SIGKILL),
+    a writer that pushes to it can wait a third of this timeout before giving the port up:
+    measured, publish() and delivery to every other reader stalled 333.7 ms, and a live
+    subscriber of a 200 Hz reliable topic lost 56-111 samples, in 3 of 7 runs with killed peers.
+    With 50 ms: no stall in 4 runs. UDP only: none in 8 (not chosen: camera frames would go
+    over UDP in 64 KB fragments, as above).
+    benchmarks/bench_dds_join.py is the A/B; docs/realtime.md has its table.
+
+  Publication stays synchronous (rmw_fastrtps' default): asynchronous publication stalled as
+  well (280 ms) and lost as many samples. The servo loop never publishes (teleop hands its
+  state to the executor), so what is left of a stall delays the executor, never a servo cycle.
+  Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps adds a default shared-memory
+  transport of its own beside these (a second 512 KiB segment per process in /dev/shm).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -22,6 +32,7 @@
         <type>SHM</type>
         <segment_size>16777216</segment_size>
         <port_queue_capacity>512</port_queue_capacity>
+        <healthy_check_timeout_ms>50</healthy_check_timeout_ms>
       </transport_descriptor>
       <transport_descriptor>
         <transport_id>dafoes_udp</transport_id>
