@@ -6,7 +6,13 @@ force_estimator:
                                          # topics replace topics.state/image/camera_info/tf_static; '' = RigState
     device: auto                         # auto (cuda when available) | cpu | cuda
     cpu_threads: 1                       # torch CPU threads; more spin idle cores between states (0: torch's default)
-    encoder: thread                      # thread: frames encoded on a worker, newest wins | inline (deterministic)
+    encoder: thread                      # thread: frames encoded on a worker thread, newest wins | process: the same
+                                         # in a worker process (own GIL; docs/live_estimator.md: measured, thread
+                                         # stays the default) | inline (deterministic)
+    encoder_nice: 0                      # process only: added to the worker's niceness (0: the node's)
+    encoder_cpus: []                     # process only: CPUs the worker may run on ([]: the node's)
+    encoder_restarts: 3                  # process only: a worker that died starts again with the next frame, this
+                                         # often without a frame encoded in between; then no estimates
     encoder_latency_ms: 0.0              # inline only: modelled encoder time on the host clock
     precision: auto                      # auto (native bf16 on AVX512-BF16/AMX/CUDA, else float32) | measure | float32 | bfloat16 | float16
     channels_last: auto                  # auto (conv encoder in 16 bits) | true | false

@@ -12,8 +12,9 @@ MODELS = ('fc', 'cnn', 'vit', 'rcnn', 'rvit')
 FORMATS = ('dafoes', 'dvrk')
 #: The paper's clip splits.
 SPLITS = ('random', 'stiffness', 'structure')
-#: Where the live estimator encodes frames: on its worker thread, or in the state callback.
-ENCODERS = ('thread', 'inline')
+#: Where the live estimator encodes frames: on its worker thread, in a worker process, or in the
+#: frame callback.
+ENCODERS = ('thread', 'process', 'inline')
 #: Encoder precisions the live estimator can be asked for.
 PRECISIONS = ('auto', 'measure', 'float32', 'bfloat16', 'float16')
 #: What runs the frame encoder: torch, an ONNX export in onnxruntime or OpenVINO, or the fastest

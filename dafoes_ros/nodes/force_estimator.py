@@ -9,7 +9,12 @@ and states).
 Frames (``sensor_msgs/Image`` on ``topics.image``, rgb8 or bgr8, of ``image_width`` x
 ``image_height`` when those are set; not subscribed for a state-only model) never wait on
 the state path: ``encoder: thread`` encodes them on a worker thread, newest frame wins (a
-frame replaced before its turn is counted ``frames_superseded``); ``encoder: inline``
+frame replaced before its turn is counted ``frames_superseded``); ``encoder: process`` does the
+same in a worker process of its own (its own GIL; it builds the backend the node chose, with
+``cpu_threads`` threads, niceness ``encoder_nice`` and CPUs ``encoder_cpus``): a worker that dies
+is reported (``encoder_exits``, ``encoder_exit_code``, log) and started again with the next frame,
+at most ``encoder_restarts`` times without a frame encoded in between; while it is not running no
+estimate is published (``encoder_down``) and the status is ERROR; ``encoder: inline``
 encodes them in the frame callback and releases each ``encoder_latency_ms`` after it
 arrived on the host clock (deterministic on the in-process host's simulated clock).
 
@@ -81,6 +86,7 @@ from dafoes_ros.learning.inference import LiveForceEstimator
 from dafoes_ros.learning.inference.frame_encoder import ENCODERS, InlineEncoder, ThreadedEncoder
 from dafoes_ros.learning.inference.ood import FAR_SHARE
 from dafoes_ros.learning.inference.ood import outside as is_outside
+from dafoes_ros.learning.inference.process_encoder import EncoderProcessError, ProcessEncoder, WorkerSpec
 from dafoes_ros.msgs import ns_to_stamp, stamp_to_ns
 from dafoes_ros.nodes.device_node import require_positive
 from dafoes_ros.nodes.host.entry import ros_main
@@ -126,8 +132,15 @@ class ForceEstimatorConfig:
     #: more, OpenMP's idle workers spin between the 5 ms state updates (measured here: 6 ms of
     #: CPU per step with 2 threads). 0: torch's default (one per core).
     cpu_threads: int = 1
-    #: 'thread' (a worker thread, newest frame wins) or 'inline' (in the frame callback).
+    #: 'thread' (a worker thread, newest frame wins), 'process' (a worker process, newest frame
+    #: wins) or 'inline' (in the frame callback).
     encoder: str = 'thread'
+    #: process only: added to the worker's niceness; the CPUs it may run on (empty: the node's).
+    encoder_nice: int = 0
+    encoder_cpus: tuple[int, ...] = ()
+    #: process only: a worker that died is started again this many times without a frame
+    #: encoded in between; then frames are no longer encoded and no estimate is published.
+    encoder_restarts: int = 3
     #: inline only: the encoder's modelled time, after which a frame's feature is released.
     encoder_latency_ms: float = 0.0
     #: The encoder's dtype: 'auto' (what the device runs natively: bfloat16 with AVX512-BF16 /
@@ -261,6 +274,8 @@ class ForceEstimator(Node):
                                  f'got {cfg.backend!r}')
         if cfg.encoder_latency_ms < 0:
             raise ParameterError(f'node {ctx.name!r}: parameter encoder_latency_ms must be >= 0')
+        if cfg.encoder_restarts < 0:
+            raise ParameterError(f'node {ctx.name!r}: parameter encoder_restarts must be >= 0')
         self.device = select_device(ctx.name, cfg.device)
         if cfg.cpu_threads < 0:
             raise ParameterError(
@@ -295,8 +310,15 @@ class ForceEstimator(Node):
             self._feedback_pub = pub = ctx.create_publisher(WRENCH_TYPE, names.feedback, depth=1)
             ctx.create_timer(cfg.watchdog_period_s, lambda: self._watchdog(pub))
         self._diag_pub = ctx.create_publisher('diagnostic_msgs/msg/DiagnosticArray', names.diagnostics)
-        self.encoder: InlineEncoder | ThreadedEncoder
-        if cfg.encoder == 'thread':
+        self.encoder: InlineEncoder | ThreadedEncoder | ProcessEncoder
+        if cfg.encoder == 'process' and self.estimator.uses_images:
+            spec = WorkerSpec.resolved(cfg.checkpoint, self.estimator.backend, device=self.device,
+                                       threads=cfg.cpu_threads, nice=cfg.encoder_nice, cpus=cfg.encoder_cpus)
+            try:
+                self.encoder = ProcessEncoder(spec, restarts=cfg.encoder_restarts)
+            except ModelError as exc:
+                raise ModelError(f'node {ctx.name!r}: parameter encoder: {exc}') from None
+        elif cfg.encoder == 'thread':
             self.encoder = ThreadedEncoder(self.estimator.encode_frame, self.device, threads=cfg.cpu_threads)
         else:
             self.encoder = InlineEncoder(self.estimator.encode_frame, round(cfg.encoder_latency_ms * 1e6))
@@ -435,10 +457,12 @@ class ForceEstimator(Node):
         start = time.perf_counter()
         self.counts['states_received'] += 1
         now = self.ctx.now_ns()
-        stale = self.estimator.uses_images and self._frame_too_old(now)
+        down = self.estimator.uses_images and not self.encoder.available
+        stale = down or (self.estimator.uses_images and self._frame_too_old(now))
         if stale:
-            self.counts['stale_frames' if self._frame_ns is not None else 'no_frames'] += 1
-            self.encoder.take(now)
+            kind = 'stale_frames' if self._frame_ns is not None else 'no_frames'
+            self.counts['encoder_down' if down else kind] += 1
+            self._take_frames(now, add=False)
             self.estimator.reset_window()
             self._first_use.clear()
         else:
@@ -478,9 +502,15 @@ class ForceEstimator(Node):
         return bool(is_outside(np.asarray(self.estimator.state_fraction),
                                None if distance is None else np.asarray(distance)))
 
-    def _take_frames(self, now_ns: int) -> None:
-        """Add the frames encoded since the last state to the window."""
+    def _take_frames(self, now_ns: int, *, add: bool = True) -> None:
+        """Add the frames encoded since the last state to the window (``add`` False: drop them);
+        an exit of the encoder process is reported either way."""
         for done in self.encoder.take(now_ns):
+            if isinstance(done.error, EncoderProcessError):
+                self._reject('encoder_exits', done.error)
+                continue
+            if not add:
+                continue
             if done.error is not None:
                 where = f'{self.config.topics.image} frame at {done.frame_ns} ns'
                 self._reject('bad_frames', ModelError(f'{where}: {done.error}'))
@@ -524,7 +554,7 @@ class ForceEstimator(Node):
         values: dict[str, object] = dict(c)
         values['frames_superseded'] = self.encoder.superseded
         values.update({k: v for k, v in self.estimator.counts.items() if v})
-        values['states_dropped'] = c['bad_states'] + c['stale_frames'] + c['no_frames']
+        values['states_dropped'] = c['bad_states'] + c['stale_frames'] + c['no_frames'] + c['encoder_down']
         if self.mapped is not None:
             values['states_left_out'] = sum(len(v) for v in self.mapped.bad.stamps.values())
             values.update({f'state_{k}': v for k, v in self.mapped.counts.items()})
@@ -541,6 +571,8 @@ class ForceEstimator(Node):
             values['ood_image_distance'] = f'{self.estimator.frame_distance:.3f}'
         values['ood_outside'] = tally.outside
         values['encoder'] = self.config.encoder
+        if isinstance(self.encoder, ProcessEncoder):
+            values.update(self.encoder.report())
         values['precision'] = self.estimator.precision.describe()
         values['backend'] = self.estimator.backend.describe()
         if self._feedback_pub is not None:
@@ -559,11 +591,14 @@ class ForceEstimator(Node):
         return samples > 0 and outside > FAR_SHARE * samples
 
     def publish_diagnostics(self) -> None:
-        """Publish the counters on ``/diagnostics``: WARN while no estimate, ERROR after bad input."""
+        """Publish the counters on ``/diagnostics``: WARN while no estimate, ERROR after bad input
+        or while the frame encoder process is not running."""
         values = self.diagnostics_values()
         far = self._far_outside()
         if self._last_error:
             level, text = Level.ERROR, self._last_error
+        elif self.estimator.uses_images and not self.encoder.available:
+            level, text = Level.ERROR, 'no frames encoded: the frame encoder process is not running'
         elif not self.counts['estimates']:
             level, text = Level.WARN, 'no estimate yet'
         elif far:

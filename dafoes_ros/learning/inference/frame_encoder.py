@@ -1,6 +1,7 @@
 """Where frames are encoded: inline on the caller (deterministic), or on a worker thread.
 
-Both take ``submit(image, center, frame_ns, received_ns)`` and hand back the finished work
+Both (and :class:`~dafoes_ros.learning.inference.process_encoder.ProcessEncoder`, a worker
+process) take ``submit(image, center, frame_ns, received_ns)`` and hand back the finished work
 with ``take(now_ns)`` as :class:`EncodedFrame` records, so the state path only ever
 collects what is done and never waits for the encoder:
 
@@ -12,6 +13,9 @@ collects what is done and never waits for the encoder:
   camera. Torch releases the GIL inside its kernels, so the state path runs while a frame
   is encoded. On CUDA the worker encodes on its own stream and waits for it before it
   hands the feature over.
+
+``available`` says whether frames are being encoded at all: always, for these two; a worker
+process may be down (:mod:`~dafoes_ros.learning.inference.process_encoder`).
 """
 
 from __future__ import annotations
@@ -52,6 +56,9 @@ class InlineEncoder:
     :class:`ThreadedEncoder`. The encoding itself runs in the caller, when the frame starts.
     """
 
+    #: Frames are always encoded (see the module docstring).
+    available = True
+
     def __init__(self, encode: EncodeFn, latency_ns: int = 0) -> None:
         self.encode = encode
         self.latency_ns = int(latency_ns)
@@ -85,7 +92,7 @@ class InlineEncoder:
             return
         job, self._waiting = self._waiting, None
         self._free_ns = start + self.latency_ns
-        self._done.append((self._free_ns, _run(self.encode, *job, wait_ms=(start - job[3]) * 1e-6)))
+        self._done.append((self._free_ns, encode_one(self.encode, *job, wait_ms=(start - job[3]) * 1e-6)))
 
     @property
     def busy(self) -> bool:
@@ -99,6 +106,9 @@ class InlineEncoder:
 class ThreadedEncoder:
     """One worker thread; newest frame wins. ``threads`` (0: torch's default) sets the
     worker's own torch intra-op thread count."""
+
+    #: Frames are always encoded (see the module docstring).
+    available = True
 
     def __init__(self, encode: EncodeFn, device: torch.device | str = 'cpu',
                  name: str = 'frame-encoder', threads: int = 0) -> None:
@@ -161,19 +171,24 @@ class ThreadedEncoder:
             try:
                 if stream is not None:
                     with torch.cuda.stream(stream):
-                        result = _run(self.encode, *job, wait_ms=wait_ms)
+                        result = encode_one(self.encode, *job, wait_ms=wait_ms)
                     stream.synchronize()
                 else:
-                    result = _run(self.encode, *job, wait_ms=wait_ms)
+                    result = encode_one(self.encode, *job, wait_ms=wait_ms)
             except Exception as exc:  # handed to the state path: reported there, never lost
-                error = ModelError(f'frame encoder failed: {type(exc).__name__}: {exc}')
-                result = EncodedFrame(job[2], job[3], None, error, 0.0, wait_ms)
+                result = failed(job[2], job[3], exc, wait_ms)
             with self._lock:
                 self._done.append(result)
                 self._working = False
 
 
-def _run(encode: EncodeFn, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
+def failed(frame_ns: int, received_ns: int, exc: Exception, wait_ms: float) -> EncodedFrame:
+    """The record of a frame whose encoder raised something else than a DafoesError."""
+    error = ModelError(f'frame encoder failed: {type(exc).__name__}: {exc}')
+    return EncodedFrame(frame_ns, received_ns, None, error, 0.0, wait_ms)
+
+
+def encode_one(encode: EncodeFn, image: np.ndarray, center: tuple[float, float] | None, frame_ns: int,
          received_ns: int, *, wait_ms: float = 0.0) -> EncodedFrame:
     """Encode one frame; a :class:`DafoesError` is returned with the record, never swallowed."""
     start = time.perf_counter()
