@@ -8,14 +8,17 @@ same run:
 - **before**: ``encoder: inline`` with no modelled latency, i.e. frames encoded on the
   executor thread, as the node did before frames moved off the state path: a frame blocks
   the states behind it;
-- **after**: ``encoder: thread``: frames encoded on the worker thread, newest frame wins.
+- **after**: ``encoder: thread``: frames encoded on the worker thread, newest frame wins;
+  with ``--encoder thread process`` also ``encoder: process``: the same in a worker process
+  (its own GIL), each encoder with each ``--backend``, in the same run.
 
 Printed per model and mode: the estimate rate (estimates per wall second), the estimate lag
 (wall time of the estimate minus the wall time its state was due, p50/p99), the
 frame-to-estimate latency (a frame due -> the first estimate that uses it, p50/p99), the
 state-callback time (p99), the encoder time and the time a frame waited for the busy encoder
 (p50), against the targets: 200 Hz,
-state callback p99 < 2 ms, frame-to-estimate <= encoder + 5 ms (p99; and, p50, once the
+state callback p99 < 2 ms, frame-to-estimate p99 <= 45 ms from arrival at 30 Hz,
+frame-to-estimate <= encoder + 5 ms (p99; and, p50, once the
 wait for a busy encoder is taken off: an encoder slower than the camera period makes the
 newest frame wait for the one being encoded). The encoder's precision
 is the node's ``auto`` choice for this CPU (printed); ``--precision`` forces one.
@@ -23,6 +26,7 @@ is the node's ``auto`` choice for this CPU (printed); ``--precision`` forces one
     python benchmarks/bench_live_estimator.py [--models fc cnn vit rcnn rvit] [--seconds 3]
         [--width 640 --height 480] [--device cpu|cuda] [--precision auto] [--json FILE]
         [--backend torch auto]  (each backend's "after" row in one table)
+        [--encoder thread process]  (each encoder's "after" rows in one table) [--encoder-nice 0]
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dafoes_ros.learning.constants import BACKENDS
+from dafoes_ros.learning.constants import BACKENDS, ENCODERS
 from dafoes_ros.learning.data import DatasetStats, VisualConfig
 from dafoes_ros.learning.inference.precision import PRECISIONS
 from dafoes_ros.learning.models import ModelConfig, build_model, list_models, make_checkpoint, save_checkpoint
@@ -48,6 +52,8 @@ from dafoes_ros.nodes.host.inprocess import InProcessHost
 from dafoes_ros.nodes.synthetic_source import SyntheticSourceNode
 
 STATE_HZ, CAMERA_HZ = 200.0, 30.0
+#: Frame-to-estimate target, p99, from a frame's arrival (ms).
+FRAME_TO_ESTIMATE_MS = 45.0
 
 
 class TimedEstimator(ForceEstimator):
@@ -97,6 +103,7 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace,
     node = host.add_node(TimedEstimator, parameters={
         'checkpoint': str(checkpoint), 'encoder': encoder, 'device': args.device, 'precision': args.precision,
         'backend': backend, 'frame_timeout_s': 10.0, 'cpu_threads': args.cpu_threads,
+        'encoder_nice': args.encoder_nice,
         'diagnostics_period_s': 3600.0})
     node.timings.history = {}
     host.run_for(1.0)  # warm-up: the first frames fill the window, first-use costs
@@ -143,10 +150,12 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace,
 def verdict(r: dict[str, Any], uses_images: bool) -> str:
     rate = r['rate_hz'] >= 0.98 * STATE_HZ
     callback = r['state_callback_ms_p99'] < 2.0
+    arrival = not uses_images or r['frame_to_estimate_ms_p99'] <= FRAME_TO_ESTIMATE_MS
     latency = not uses_images or r['frame_to_estimate_ms_p99'] <= r['encode_ms_p50'] + 5.0
     served = not uses_images or (r['frame_to_estimate_ms_p50'] - r['encoder_wait_ms_p50']
                                  <= r['encode_ms_p50'] + 5.0)
-    marks = [('200 Hz', rate), ('cb<2ms', callback), ('f2e<=enc+5', latency), ('f2e-wait<=enc+5', served)]
+    marks = [('200 Hz', rate), ('cb<2ms', callback), (f'f2e<={FRAME_TO_ESTIMATE_MS:.0f}', arrival),
+             ('f2e<=enc+5', latency), ('f2e-wait<=enc+5', served)]
     return ' '.join(f'{name}:{"ok" if ok else "MISS"}' for name, ok in marks)
 
 
@@ -160,13 +169,18 @@ def main() -> None:
     parser.add_argument('--precision', default='auto', choices=PRECISIONS)
     parser.add_argument('--backend', nargs='+', default=['torch'], choices=BACKENDS,
                         help='encoder backends, each run after the worker (before: the first only)')
+    workers = [e for e in ENCODERS if e != 'inline']
+    parser.add_argument('--encoder', nargs='+', default=['thread'], choices=workers,
+                        help='where "after" encodes frames: worker thread, worker process, or each in turn')
     parser.add_argument('--cpu-threads', type=int, default=1, help="the node's cpu_threads (default 1)")
+    parser.add_argument('--encoder-nice', type=int, default=0,
+                        help="process: the node's encoder_nice (default 0)")
     parser.add_argument('--json', type=Path, help='write the figures here')
     args = parser.parse_args()
     print(f'{os.cpu_count()} CPUs, torch {torch.__version__}, device {args.device}, '
           f'{args.width}x{args.height} rgb8 at {CAMERA_HZ:.0f} Hz, states at {STATE_HZ:.0f} Hz, '
           f'{args.seconds:.1f} s per run (wall clock)')
-    header = (f"{'model':6} {'mode':7} {'rate Hz':>8} {'lag p50/p99 ms':>16} {'frame->est p50/p99':>19} "
+    header = (f"{'model':6} {'mode':14} {'rate Hz':>8} {'lag p50/p99 ms':>16} {'frame->est p50/p99':>19} "
               f"{'cb p99':>7} {'exec p99':>8} {'enc p50':>8} {'wait p50':>8} {'supers.':>7}  targets")
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -175,19 +189,21 @@ def main() -> None:
             uses_images = ModelConfig(name=name).uses_images
             modes = [('inline', args.backend[0])]
             if uses_images:
-                modes += [('thread', b) for b in args.backend]
+                modes += [(e, b) for e in args.encoder for b in args.backend]
             results[name] = {}
             for encoder, backend in modes:
                 r = run_mode(checkpoint, encoder, args, backend)
                 key = 'before' if encoder == 'inline' else 'after'
                 label = key if uses_images else 'state'
-                if encoder == 'thread' and len(args.backend) > 1:
-                    key = label = f'after-{backend}'
+                parts = [encoder] * (args.encoder != ['thread']) + [backend] * (len(args.backend) > 1)
+                if encoder != 'inline' and parts:
+                    key = label = '-'.join(['after', *parts])
                 results[name][key] = r
                 print(f'{name} {label}: precision {r["precision"]}; backend {r["backend"]}')
                 if encoder == 'inline':
                     print(header)
-                print(f"{name:6} {label:7} {r['rate_hz']:8.1f} {r['lag_ms_p50']:7.1f}/{r['lag_ms_p99']:8.1f} "
+                print(f"{name:6} {label:14} {r['rate_hz']:8.1f} "
+                      f"{r['lag_ms_p50']:7.1f}/{r['lag_ms_p99']:8.1f} "
                       f"{r['frame_to_estimate_ms_p50']:9.1f}/{r['frame_to_estimate_ms_p99']:9.1f} "
                       f"{r['state_callback_ms_p99']:7.2f} {r['executor_callback_ms_p99']:8.1f} "
                       f"{r['encode_ms_p50']:8.1f} {r['encoder_wait_ms_p50']:8.1f} "

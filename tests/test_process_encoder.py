@@ -7,7 +7,7 @@ import multiprocessing
 import os
 import signal
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 from typing import Any
@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from test_frame_encoder import wait_for
 from test_inference_live import rig_stream, write_checkpoint
 
 from dafoes_ros.devices.common import Level
@@ -43,14 +44,18 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> LiveForceEstimator:
     return LiveForceEstimator.from_file(path, backend='torch', precision='float32')
 
 
-def spec_of(live: LiveForceEstimator) -> WorkerSpec:
-    return WorkerSpec.resolved(live.source, live.backend, threads=1)
+#: The shared worker's CPU and added niceness.
+CPUS, NICE = tuple(sorted(os.sched_getaffinity(0))[-1:]), 2
+
+
+def spec_of(live: LiveForceEstimator, **kwargs: Any) -> WorkerSpec:
+    return WorkerSpec.resolved(live.source, live.backend, threads=1, **kwargs)
 
 
 @pytest.fixture(scope='module')
 def shared(live: LiveForceEstimator) -> Iterator[ProcessEncoder]:
-    """One worker for the module (a start costs seconds)."""
-    enc = ProcessEncoder(spec_of(live))
+    """One worker for the module (a start costs seconds), on one CPU, a little nicer."""
+    enc = ProcessEncoder(spec_of(live, nice=NICE, cpus=CPUS), start_timeout_s=START_S)
     yield enc
     enc.close()
 
@@ -60,13 +65,6 @@ def encoder(shared: ProcessEncoder) -> ProcessEncoder:
     wait_for(lambda: shared.available and not shared.busy, START_S)
     shared.take(0)
     return shared
-
-
-def wait_for(condition: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    end = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < end, 'timed out'
-        time.sleep(0.002)
 
 
 def encode_all(enc: ProcessEncoder | InlineEncoder, frames: list[np.ndarray],
@@ -94,10 +92,14 @@ def children() -> set[int]:
     return found
 
 
-def test_the_worker_builds_what_the_node_resolved(live: LiveForceEstimator, encoder: ProcessEncoder) -> None:
+def test_the_worker_builds_what_the_node_resolved_with_its_own_cpus_and_niceness(
+    live: LiveForceEstimator, encoder: ProcessEncoder
+) -> None:
     assert encoder.spec.options == options_of(live.backend) == ('torch', 'float32', 'false', False)
     assert encoder.description.startswith('torch float32, contiguous')
     assert encoder.pid is not None and encoder.pid != os.getpid() and encoder.state == 'running'
+    assert os.sched_getaffinity(encoder.pid) == set(CPUS)
+    assert os.getpriority(os.PRIO_PROCESS, encoder.pid) == os.getpriority(os.PRIO_PROCESS, 0) + NICE
 
 
 @pytest.mark.parametrize('center', [None, (20.0, 30.0)])

@@ -356,6 +356,7 @@ class ProcessEncoder:
         pid, code = w.process.pid, w.process.exitcode
         w.ctrl.close()
         w.results.close()
+        w.process.close()  # reaped: its handles go
         self._worker = None
         if w.failed:  # reported when it could not load
             return
@@ -443,13 +444,13 @@ def serve(spec: WorkerSpec, ctrl: Connection, results: Connection, lock: Lock) -
 
 def _build(spec: WorkerSpec) -> tuple[EncodeFn, str]:
     """Apply the process settings and load the checkpoint: the frame encoding function, and what runs it."""
-    if spec.nice:
-        os.nice(spec.nice)
-    if spec.cpus:
-        try:
+    try:
+        if spec.nice:
+            os.nice(spec.nice)
+        if spec.cpus:
             os.sched_setaffinity(0, spec.cpus)
-        except OSError as exc:
-            raise ModelError(f'CPU affinity {list(spec.cpus)}: {exc}') from None
+    except OSError as exc:
+        raise ModelError(f'niceness {spec.nice:+d}, CPUs {list(spec.cpus) or "all"}: {exc}') from None
     if spec.threads:
         torch.set_num_threads(spec.threads)
     if spec.cache_dir:
