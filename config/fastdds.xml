@@ -13,8 +13,8 @@
     (healthy_check_timeout_ms). When a process dies without closing its port (a crash, SIGKILL),
     a writer that pushes to it can wait a third of this timeout before giving the port up:
     measured, publish() and delivery to every other reader stalled 333.7 ms, and a live
-    subscriber of a 200 Hz reliable topic lost 56-111 samples, in 3 of 7 runs with killed peers.
-    With 50 ms: no stall in 4 runs. UDP only: none in 8 (not chosen: camera frames would go
+    subscriber of a 200 Hz reliable topic lost 56-112 samples, in 4 of 9 runs with killed peers.
+    With 50 ms: no stall in 6 runs. UDP only: none in 8 (not chosen: camera frames would go
     over UDP in 64 KB fragments, as above).
     benchmarks/bench_dds_join.py is the A/B; docs/realtime.md has its table.
 
