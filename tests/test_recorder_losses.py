@@ -115,6 +115,17 @@ def test_diagnostics_ok_while_nothing_is_lost(tmp_path: Path) -> None:
     assert custom['recorder.written./rig/state'] == '200' and custom['recorder.dropped./rig/state'] == '0'
 
 
+def test_diagnostics_say_how_many_publishers_each_topic_is_matched_with(tmp_path: Path) -> None:
+    with InProcessHost() as host:
+        probe = host.add_node(Probe)
+        recorder = host.add_node(RecorderNode, parameters={'output_dir': str(tmp_path), 'bag_name': 'm'})
+        assert set(recorder.publishers.values()) == {0}  # nothing publishes yet
+        host.add_node(SyntheticSourceNode, parameters=SMALL)  # publishers created after the recorder
+        host.run_for(1.0)
+        _, values = probe.recorder_values()
+    assert values['/rig/state.publishers'] == '1' and values['/camera/color/image_raw.publishers'] == '1'
+
+
 def test_host_queue_drops_are_reported_through_on_lost(tmp_path: Path) -> None:
     host = InProcessHost()
     host.add_node(Burst)

@@ -57,6 +57,8 @@ RECORDED = (
     '/camera/color/camera_info',
     '/tf_static',
 )
+#: The recorded topics the composed rig publishes.
+RIG_RECORDED = ('/rig/state', '/force/compensated')
 #: What the probe listens to: every topic but the servo command, which therefore stays inside the
 #: composed rig process, and the image, which then has the recorder as its only subscriber: a
 #: publisher sends nothing before its first subscriber matched, so the bag must hold exactly what
@@ -128,6 +130,10 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         try:
             # The rig at teleop.launch.py's rig_nice; its servo loop: a SCHED_FIFO process of its own.
             (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, nice=RIG_NICE)
+            # The rig publishes its state and force once the peers are up: the recorder must have
+            # matched its publishers by then (what a publisher sends before is never delivered).
+            matched = wait_for(lambda: all(int(live.status('recorder').get(f'{t}.publishers', 0)) >= 1
+                                           for t in RIG_RECORDED), 60)  # fmt: skip
             camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
             peers = start_peers(graph, overlay)  # a process each: they stand in for other machines
             # active: the loop may servo (how much it follows the stylus is reported, not awaited)
@@ -154,7 +160,8 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         status[probe.name] = graph.stop(probe)
         yield {
             'work': work,
-            'ready': {'recorder': ready, 'servoing': servoing, 'estimating': estimating, 'ran': ran},
+            'ready': {'recorder': ready, 'matched': matched, 'servoing': servoing, 'estimating': estimating,
+                      'ran': ran},
             'hogs': len(hogs),
             'died': died,
             'status': status,
@@ -220,12 +227,6 @@ def test_the_servo_loop_runs_apart_and_every_dropped_cycle_is_surfaced(session: 
     assert len(session['probe']['arrivals']['/robot/joint_states']) > 0
 
 
-@pytest.mark.xfail(
-    reason='known defect, open: with the servo loop in its own process the bag misses 0.3-2.3 % of '
-    '/rig/state and /force/compensated published by the rig (acknowledged by the middleware, no loss '
-    'counted by the recorder); not diagnosed yet (docs/realtime.md)',
-    strict=False,
-)
 def test_the_bag_holds_every_message_published_on_its_topics(session: dict[str, Any]) -> None:
     from tests.bagcheck import bag_info, mcap_messages, topic_counts
 

@@ -14,6 +14,10 @@ never holds up the executor. Each topic's subscription and writer queue hold
 before delivery: ``lost``), logged (at most once per second), published on ``/diagnostics``
 every ``diagnostics_period_s`` (WARN once anything was lost) and stored in the bag's
 ``custom_data`` at close (``recorder.dropped.<topic>``, ``recorder.lost.<topic>``, ...).
+``/diagnostics`` also says how many publishers each topic's subscription is matched with
+(``<topic>.publishers``, logged as it changes): a message published before its publisher
+matched the recorder is never delivered (volatile durability, as for ``ros2 bag record``), so
+a session whose first messages matter starts once every publisher is matched.
 """
 
 from __future__ import annotations
@@ -220,6 +224,8 @@ class RecorderNode(Node):
         threaded = cfg.writer_thread and not deterministic_host(ctx)
         self.queue = QueuedWriter(writer, dict(pairs), depths, thread=threaded, logger=ctx.logger)
         self._warned_at = -math.inf
+        #: Publishers each subscription is matched with (what they sent before is not delivered).
+        self.publishers: dict[str, int] = {topic: 0 for topic, _ in pairs}
         # Subscribe first: a message type the ROS environment lacks fails here, before the bag
         # folder exists (no empty bag is left behind). Nothing arrives before the node spins.
         for topic, msgtype in pairs:
@@ -232,6 +238,7 @@ class RecorderNode(Node):
                 raw=True,
                 latched=latched,
                 on_lost=self._lost_of(topic),
+                on_matched=self._matched_of(topic),
             )
         self.queue.start()
         if not threaded:
@@ -260,6 +267,14 @@ class RecorderNode(Node):
             self._warn_losses()
 
         return lost
+
+    def _matched_of(self, topic: str) -> Callable[[int], None]:
+        def matched(count: int) -> None:
+            if count != self.publishers[topic]:
+                self.ctx.logger.info('%s: %d publisher(s) matched', topic, count)
+            self.publishers[topic] = count
+
+        return matched
 
     def _write_queued(self) -> None:
         self.queue.write_queued()
@@ -293,6 +308,7 @@ class RecorderNode(Node):
             for topic, c in queue.counters.items()
             for name, value in asdict(c).items()
         }
+        values.update({f'{topic}.publishers': n for topic, n in self.publishers.items()})
         values['queue_high_water'] = queue.high_water
         values['queue_high_water_bytes'] = queue.high_water_bytes
         if queue.failure is not None:

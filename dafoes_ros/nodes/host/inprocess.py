@@ -50,6 +50,7 @@ class _Subscription:
     depth: int
     raw: bool
     on_lost: Callable[[int], None] | None = None
+    on_matched: Callable[[int], None] | None = None
     queue: deque[tuple[int, Any]] = field(default_factory=deque)
     received: int = 0
     dropped: int = 0
@@ -63,6 +64,13 @@ class _Topic:
     #: What each latched publisher of the topic keeps for latched subscriptions to come.
     kept: list[deque[Any]] = field(default_factory=list)
     published: int = 0
+    publishers: int = 0
+
+    def matched(self) -> None:
+        """Tell the subscriptions that want it how many publishers the topic has now."""
+        for sub in self.subscriptions:
+            if sub.on_matched is not None:
+                sub.on_matched(self.publishers)
 
 
 class _InProcessPublisher:
@@ -119,6 +127,8 @@ class InProcessContext:
         self, msg_type: str, topic: str, depth: int = DEFAULT_DEPTH, *, latched: bool = False
     ) -> _InProcessPublisher:
         entry = self._host._topic(topic, msg_type)
+        entry.publishers += 1
+        entry.matched()
         kept: deque[Any] | None = None
         if latched:
             check_depth(self._name, topic, depth)
@@ -136,11 +146,14 @@ class InProcessContext:
         raw: bool = False,
         latched: bool = False,
         on_lost: Callable[[int], None] | None = None,
+        on_matched: Callable[[int], None] | None = None,
     ) -> None:
         check_depth(self._name, topic, depth)
-        sub = _Subscription(self, msg_type, callback, depth, raw, on_lost)
+        sub = _Subscription(self, msg_type, callback, depth, raw, on_lost, on_matched)
         entry = self._host._topic(topic, msg_type)
         entry.subscriptions.append(sub)
+        if on_matched is not None and entry.publishers:
+            on_matched(entry.publishers)
         if latched:
             for kept in entry.kept:
                 for msg in kept:

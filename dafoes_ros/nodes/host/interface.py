@@ -92,12 +92,16 @@ class NodeContext(Protocol):
         raw: bool = False,
         latched: bool = False,
         on_lost: Callable[[int], None] | None = None,
+        on_matched: Callable[[int], None] | None = None,
     ) -> None:
         """Subscribe; with ``raw`` the callback receives CDR bytes instead of a message.
 
         With ``latched`` (transient-local) it also receives what latched publishers kept.
         ``on_lost`` is called with the number of messages newly lost before delivery, where
         the host can tell: its queue dropped them, or the middleware reported them lost.
+        ``on_matched`` is called with the number of publishers the subscription is matched
+        with, each time it changes (the middleware's matched event; in process: publishers of
+        the topic). What a publisher sent before it matched is never delivered (volatile).
         """
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:

@@ -256,6 +256,7 @@ class RclpyContext:
         raw: bool = False,
         latched: bool = False,
         on_lost: Callable[[int], None] | None = None,
+        on_matched: Callable[[int], None] | None = None,
     ) -> None:
         check_depth(self.name, topic, depth)
         warm_up(msg_type)
@@ -264,11 +265,12 @@ class RclpyContext:
             callback(data if raw else deserialize(data, msg_type))
 
         events = None
-        if on_lost is not None:
+        if on_lost is not None or on_matched is not None:
             # rclpy.event_handler (Jazzy) by name: the check environment's rclpy predates it.
             handlers = importlib.import_module('rclpy.event_handler')
             events = handlers.SubscriptionEventCallbacks(
-                message_lost=lambda info: on_lost(int(info.total_count_change))
+                message_lost=None if on_lost is None else lambda info: on_lost(int(info.total_count_change)),
+                matched=None if on_matched is None else lambda info: on_matched(int(info.current_count)),
             )
         qos = qos_profile(depth, latched)
         sub = self.node.create_subscription(
