@@ -159,24 +159,34 @@ def measure(env: dict[str, str], seconds: float, interval: float, joiners: str,
             work: Path) -> dict[str, float]:
     """One publisher/subscriber run with joiners ``none``, ``clean`` or ``killed``."""
     pub_out, sub_out = work / 'pub.json', work / 'sub.json'
-    sub = _role(env, 'subscriber', str(sub_out))
-    time.sleep(1.0)
-    pub = _role(env, 'publisher', str(seconds), str(pub_out))
-    end = time.monotonic() + seconds + 1.0
-    time.sleep(1.5)
-    joined = 0
-    while joiners != 'none' and time.monotonic() < end - interval:
-        joiner = _role(env, 'joiner')
-        assert joiner.stdout is not None
-        joiner.stdout.readline()  # 'joined': it matched and received
-        joined += 1
-        time.sleep(interval / 2)
-        joiner.send_signal(signal.SIGKILL if joiners == 'killed' else signal.SIGINT)
-        joiner.wait(10)
-        time.sleep(interval / 2)
-    pub.wait(seconds + 30)
-    sub.send_signal(signal.SIGTERM)
-    sub.wait(30)
+    started: list[subprocess.Popen[bytes]] = []
+    try:
+        sub = _role(env, 'subscriber', str(sub_out))
+        started.append(sub)
+        time.sleep(1.0)
+        pub = _role(env, 'publisher', str(seconds), str(pub_out))
+        started.append(pub)
+        end = time.monotonic() + seconds + 1.0
+        time.sleep(1.5)
+        joined = 0
+        while joiners != 'none' and time.monotonic() < end - interval:
+            joiner = _role(env, 'joiner')
+            started.append(joiner)
+            assert joiner.stdout is not None
+            joiner.stdout.readline()  # 'joined': it matched and received
+            joined += 1
+            time.sleep(interval / 2)
+            joiner.send_signal(signal.SIGKILL if joiners == 'killed' else signal.SIGINT)
+            joiner.wait(10)
+            time.sleep(interval / 2)
+        pub.wait(seconds + 30)
+        sub.send_signal(signal.SIGTERM)
+        sub.wait(30)
+    finally:  # no process outlives a failed run
+        for process in started:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
     calls = np.asarray(json.loads(pub_out.read_text())['publish_ms'])
     received = json.loads(sub_out.read_text())
     sent = int(json.loads(pub_out.read_text())['sent'])
