@@ -57,6 +57,8 @@ RECORDED = (
     '/camera/color/camera_info',
     '/tf_static',
 )
+#: The recorded topics the composed rig publishes.
+RIG_RECORDED = ('/rig/state', '/force/compensated')
 #: What the probe listens to: every topic but the servo command, which therefore stays inside the
 #: composed rig process, and the image, which then has the recorder as its only subscriber: a
 #: publisher sends nothing before its first subscriber matched, so the bag must hold exactly what
@@ -71,6 +73,14 @@ RVIT = os.environ.get('DAFOES_GRAPH_RVIT', '0') == '1'
 TOUCH_X_SIM_RATE_HZ = 250.0
 #: The model the graph estimates with: the shipped R-ViT (models/README.md).
 SHIPPED_RVIT = ROOT / 'models' / 'rvit-mixed.pt'
+#: A quarter of the rig's frame size: the functional checks are the same, and the bag stays
+#: small (full frames and 5-minute runs: benchmarks/bench_ros_graph.py).
+SMALL_CAMERA = {'width': 320, 'height': 240, 'cx': 159.5, 'cy': 119.5}
+# The simulated Touch X sends at 250 Hz, not the device's 1 kHz: the bridge publishes the newest
+# sample at 200 Hz either way, and at 1 kHz the Python stand-in and its decoding take a third of
+# this machine's 2 cores at real-time priority (a peer stands in for another machine; it is
+# not what is under test). benchmarks/bench_ros_graph.py runs it at 1 kHz.
+SIM_HAPTIC = {'sender': {'rate_hz': TOUCH_X_SIM_RATE_HZ}}
 
 
 @pytest.fixture(scope='module')
@@ -92,6 +102,13 @@ def rcnn_checkpoint(directory: Path) -> Path:
     return write_checkpoint(directory, 'rcnn', visual=VisualConfig(crop=200, size=32, zoom=1.5))
 
 
+def start_estimator(graph: Graph, overlay: Path) -> Process:
+    """``force_estimator`` in a process of its own at :data:`ESTIMATOR_NICE`, as the launch file starts it."""
+    niced = ('--nice', str(ESTIMATOR_NICE))
+    return graph.start('force_estimator', 'compose', 'force_estimator', *niced,
+                       params=node_params('force_estimator', overlay))  # fmt: skip
+
+
 @pytest.fixture(scope='module')
 def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
     """Run the simulated graph once as the launch file does — recorder, estimator (niced), camera
@@ -100,16 +117,8 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
     refused = realtime_allowed()
     if refused is not None:
         print(f'real-time priority refused here ({refused}): the graph runs without the CPU hogs')
-    # A quarter of the rig's frame size: the functional checks are the same, and the bag stays
-    # small (full frames and 5-minute runs: benchmarks/bench_ros_graph.py).
-    camera = {'camera': {'width': 320, 'height': 240, 'cx': 159.5, 'cy': 119.5}}
-    # The simulated Touch X sends at 250 Hz, not the device's 1 kHz: the bridge publishes the newest
-    # sample at 200 Hz either way, and at 1 kHz the Python stand-in and its decoding take a third of
-    # this machine's 2 cores at real-time priority (a peer stands in for another machine; it is
-    # not what is under test). benchmarks/bench_ros_graph.py runs it at 1 kHz.
-    haptic = {'sender': {'rate_hz': TOUCH_X_SIM_RATE_HZ}}
     model = SHIPPED_RVIT if RVIT else rcnn_checkpoint(work)
-    overlay = sim_overlay(work, model, camera=camera, touch_x_sim=haptic)
+    overlay = sim_overlay(work, model, camera={'camera': SMALL_CAMERA}, touch_x_sim=SIM_HAPTIC)
     probe_out = work / 'probe.json'
     live = LiveProbe(probe_out)
     hogs = []
@@ -121,6 +130,10 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         try:
             # The rig at teleop.launch.py's rig_nice; its servo loop: a SCHED_FIFO process of its own.
             (rig,) = start_group(graph, 'rig', RIG_NODES, 'composed', overlay, nice=RIG_NICE)
+            # The rig publishes its state and force once the peers are up: the recorder must have
+            # matched its publishers by then (what a publisher sends before is never delivered).
+            matched = wait_for(lambda: all(int(live.status('recorder').get(f'{t}.publishers', 0)) >= 1
+                                           for t in RIG_RECORDED), 60)  # fmt: skip
             camera = graph.start('camera', 'camera', params=node_params('camera', overlay))
             peers = start_peers(graph, overlay)  # a process each: they stand in for other machines
             # active: the loop may servo (how much it follows the stylus is reported, not awaited)
@@ -128,14 +141,7 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
             # The estimator joins a running graph: the camera pose reaches it only as /tf_static's
             # latched sample (and the recorder is the camera's first subscriber, so the bag holds
             # every frame the camera published).
-            estimator = graph.start(
-                'force_estimator',
-                'compose',
-                'force_estimator',
-                '--nice',
-                str(ESTIMATOR_NICE),
-                params=node_params('force_estimator', overlay),
-            )
+            estimator = start_estimator(graph, overlay)
             estimating = wait_for(lambda: live.arrivals('/force/estimated') >= 50, 120)
             def cycles() -> int:
                 return int(live.status('teleop').get('loop_cycles', 0))
@@ -154,7 +160,8 @@ def session(ros_ready: None, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         status[probe.name] = graph.stop(probe)
         yield {
             'work': work,
-            'ready': {'recorder': ready, 'servoing': servoing, 'estimating': estimating, 'ran': ran},
+            'ready': {'recorder': ready, 'matched': matched, 'servoing': servoing, 'estimating': estimating,
+                      'ran': ran},
             'hogs': len(hogs),
             'died': died,
             'status': status,
@@ -220,12 +227,6 @@ def test_the_servo_loop_runs_apart_and_every_dropped_cycle_is_surfaced(session: 
     assert len(session['probe']['arrivals']['/robot/joint_states']) > 0
 
 
-@pytest.mark.xfail(
-    reason='known defect, open: with the servo loop in its own process the bag misses 0.3-2.3 % of '
-    '/rig/state and /force/compensated published by the rig (acknowledged by the middleware, no loss '
-    'counted by the recorder); not diagnosed yet (docs/realtime.md)',
-    strict=False,
-)
 def test_the_bag_holds_every_message_published_on_its_topics(session: dict[str, Any]) -> None:
     from tests.bagcheck import bag_info, mcap_messages, topic_counts
 
@@ -336,3 +337,159 @@ def test_teleop_started_before_its_controller_configures_once_it_is_up_and_recon
     assert int(live.status('teleop').get('hold_not_connected', '0')) > 0  # held while the link was down
     assert graph.dead() == ['elfin_sim (exit 0)']
     assert graph.stop(probe) == 0
+
+
+# -- the managed Elfin3 driver ----------------------------------------------------------------
+
+#: The target the commander publishes (rad), and how fast the simulated controller moves its
+#: joints (rad/s): 13 s or more from the home pose of config/sim.yaml, so that the arm is still on
+#: its way when the driver is deactivated and holds short of the target.
+DRIVER_TARGET = np.array([0.3, 0.4, 1.4, -0.3, 1.8, 0.3])
+SLOW_ELFIN_SIM = {'sim': {'max_velocity_rad_s': [0.02] * 6}, 'diagnostics_period_s': 0.25}
+
+
+def _rad(status: dict[str, str], key: str) -> np.ndarray:
+    """A joint vector of the simulated controller's status (``joints_rad``, ``target_rad``)."""
+    return np.array([float(q) for q in status[key].split()])
+
+
+def _lifecycle(graph: Graph, *transitions: str) -> list[str]:
+    """Run the installed ``lifecycle elfin_driver TRANSITION...`` to its end (exit status 0); its lines."""
+    run = graph.start(f'lifecycle_{"_".join(transitions)}', 'lifecycle', 'elfin_driver', *transitions)
+    assert run.popen.wait(60) == 0, run.text()
+    return run.text().splitlines()
+
+
+def test_the_elfin_driver_servos_only_while_active_as_the_lifecycle_command_sets_it(graph: Graph) -> None:
+    # launch/elfin_driver.launch.py sim:=true with autostart off: the driver waits unconfigured
+    # while a controller of the user's own already publishes a target; `lifecycle` drives it.
+    commander = {'positions': DRIVER_TARGET.tolist(), 'rate_hz': 50.0}
+    driver_params = {'autostart': False, 'diagnostics_period_s': 0.25}
+    overlay = sim_overlay(graph.workdir, None, elfin_sim=SLOW_ELFIN_SIM, elfin_driver=driver_params,
+                          servo_commander=commander)  # fmt: skip
+    probe_out = graph.workdir / 'probe.json'
+    live = LiveProbe(probe_out)
+    joint_states = '/robot/joint_states'
+    probe = str(ROOT / 'tests' / 'rosgraph_probe.py')
+    graph.start('probe', probe, str(probe_out), '/diagnostics', joint_states)
+    assert wait_for(lambda: live.snapshot()['arrivals'] != {}, 30)
+    graph.start('elfin_sim', 'elfin_sim', params=node_params('elfin_sim', overlay))
+    driver_process = graph.start('elfin_driver', 'elfin_driver', params=node_params('elfin_driver', overlay))
+
+    def driver() -> dict[str, str]:
+        return live.status('elfin3')
+
+    def sim() -> dict[str, str]:
+        return live.status('elfin_sim')
+
+    assert wait_for(lambda: driver().get('lifecycle') == 'unconfigured' and sim() != {}, 60), graph.dead()
+    home = _rad(sim(), 'joints_rad')
+    graph.start('servo_commander', str(ROOT / 'tests' / 'rosgraph_commander.py'), params=[overlay])
+    # not configured: the commands are counted, never pushed; the controller is not even connected
+    assert wait_for(lambda: int(driver().get('inactive_commands', 0)) >= 10, 30), driver()
+    unconfigured, idle = driver(), sim()
+    assert unconfigured['lifecycle'] == 'unconfigured'
+    assert unconfigured['commands'] == unconfigured['inactive_commands']
+    assert unconfigured['servo_pushes'] == '0' and live.arrivals(joint_states) == 0
+    assert idle['pushes'] == '0' and idle['connections'] == '0' and idle['mode'] == 'idle'
+    assert _rad(idle, 'joints_rad').tolist() == home.tolist()
+
+    assert '/elfin_driver: active' in _lifecycle(graph, 'configure', 'activate')
+
+    def servoing() -> bool:  # the target reached the controller, and the arm is on its way
+        status = sim()
+        if status.get('mode') != 'servo':
+            return False
+        on_its_way = np.abs(_rad(status, 'joints_rad') - home).max() > 0.01
+        return on_its_way and np.allclose(_rad(status, 'target_rad'), DRIVER_TARGET, atol=1e-4)
+
+    assert wait_for(servoing, 30), (sim(), driver())
+    assert driver()['lifecycle'] == 'active' and live.arrivals(joint_states) > 0
+    progress = (_rad(sim(), 'joints_rad') - home) / (DRIVER_TARGET - home)
+    assert ((progress > 0) & (progress < 1)).all(), progress  # every joint towards its target
+
+    assert '/elfin_driver: inactive' in _lifecycle(graph, 'deactivate')
+
+    def settled() -> bool:  # every push the driver made arrived, and the controller left online control
+        d, s = driver(), sim()
+        arrived = d.get('servo_pushes') == s.get('pushes')
+        return arrived and d.get('lifecycle') == 'inactive' and s.get('mode') == 'idle'
+
+    assert wait_for(settled, 30), (sim(), driver())
+    held, inactive = sim(), driver()
+    # a second later (the controller's own clock) and with more commands received: no push, no motion
+    assert wait_for(lambda: float(sim()['time_s']) > float(held['time_s']) + 1.0, 30)
+    more = int(inactive['inactive_commands']) + 10
+    assert wait_for(lambda: int(driver()['inactive_commands']) >= more, 30), driver()
+    later, still = sim(), driver()
+    assert later['pushes'] == held['pushes'] == still['servo_pushes'], (later, still)
+    assert later['mode'] == 'idle'
+    assert _rad(later, 'joints_rad').tolist() == _rad(held, 'joints_rad').tolist()  # the arm holds ...
+    progress = (_rad(later, 'joints_rad') - home) / (DRIVER_TARGET - home)
+    assert ((progress > 0) & (progress < 0.9)).all(), progress  # ... short of the target
+
+    assert _lifecycle(graph, 'get')[-1] == '/elfin_driver: inactive'
+    assert 'Traceback' not in driver_process.text()
+    stopped = graph.stop_all()  # the lifecycle commands ended with 0 already
+    assert stopped == dict.fromkeys(stopped, 0), stopped
+    measured = json.loads(probe_out.read_text())['values'][joint_states][-1]
+    assert measured == pytest.approx(_rad(later, 'joints_rad'), abs=1e-4)  # still published, held
+
+
+# -- the closed haptic loop ------------------------------------------------------------------
+
+#: FEEDBACKs the simulated Touch X must have received before the loop is judged (5 s at 200 Hz).
+FEEDBACK_COUNT = 1000
+#: Bounds on the feedback's age at the device, from a STATE leaving the Touch X to the FEEDBACK
+#: that answers it arriving there (the bridge, teleop, the estimator, two DDS hops, the TCP link
+#: both ways): the median within the estimator's own staleness bound (feedback.stale_timeout_s,
+#: 50 ms: an older estimate renders zero there), the p99 within the device's (the sender's
+#: feedback_timeout_s, 100 ms). Measured on this 2-core machine with the whole graph, over seven
+#: runs of about 1000 FEEDBACKs: median 12-20 ms, p99 20-68 ms, max 28-348 ms (one stall); the
+#: tail is the estimates the estimator itself found stale, sent as zeros with their stamp.
+FEEDBACK_AGE_P50_MS = 50.0
+FEEDBACK_AGE_P99_MS = 100.0
+#: What the estimator renders at most (config/force_estimator.yaml: feedback.max_force_n), and the
+#: device's own clamp (config/touch_x_sim.yaml: sender.max_force_n).
+FEEDBACK_MAX_N = 1.5
+DEVICE_MAX_N = 3.0
+
+
+def test_the_force_feedback_reaches_the_touch_x_fresh_and_within_its_clamp(graph: Graph) -> None:
+    # The rig graph with feedback on: every estimate goes back to the simulated Touch X, scaled up
+    # so that the estimator's 1.5 N clamp acts (the bridge and the device clamp at 3 N only).
+    model = rcnn_checkpoint(graph.workdir)
+    estimator = {'feedback_enabled': True, 'feedback': {'scale': 2.0}}
+    overlay = sim_overlay(graph.workdir, model, camera={'camera': SMALL_CAMERA}, touch_x_sim=SIM_HAPTIC,
+                          force_estimator=estimator)  # fmt: skip
+    probe_out = graph.workdir / 'probe.json'
+    live = LiveProbe(probe_out)
+    graph.start('probe', str(ROOT / 'tests' / 'rosgraph_probe.py'), str(probe_out), '/diagnostics')
+    assert wait_for(lambda: live.snapshot()['arrivals'] != {}, 30)
+    start_group(graph, 'rig', RIG_NODES, 'composed', overlay, nice=RIG_NICE)
+    graph.start('camera', 'camera', params=node_params('camera', overlay))
+    start_peers(graph, overlay)
+    start_estimator(graph, overlay)
+
+    def device() -> dict[str, str]:
+        return live.status('touch_x_sim')
+
+    arrived = wait_for(lambda: int(device().get('feedback', 0)) >= FEEDBACK_COUNT, 90)
+    values, estimated = device(), live.status('force_estimator')
+    assert arrived, (values, estimated, graph.dead())
+    ages = {k: values[k] for k in values if k.startswith('feedback_age')}
+    print('feedback at the Touch X:', ages, {k: values[k] for k in ('feedback', 'feedback_stale')})
+    print('estimator feedback:', {k: v for k, v in estimated.items() if k.startswith('feedback_')})
+    print('rendered:', {k: v for k, v in values.items() if k.endswith('_N')})
+    assert int(values['feedback_unmatched']) == 0  # every FEEDBACK names a STATE the device sent
+    assert int(values['feedback_age_samples']) >= FEEDBACK_COUNT
+    assert float(values['feedback_age_p50_ms']) < FEEDBACK_AGE_P50_MS, ages
+    assert float(values['feedback_age_p99_ms']) < FEEDBACK_AGE_P99_MS, ages
+    assert int(estimated.get('feedback_clamped', 0)) > 0  # the clamp acted ...
+    assert 0.0 < float(values['feedback_force_max_N']) <= FEEDBACK_MAX_N + 1e-4  # ... and held to the device
+    # What the device renders is the command through its passivity controller, whose dampers act
+    # along the stylus velocity (the demo square moves it): more than the command while it moves,
+    # up to the device's own clamp.
+    assert 0.0 < float(values['rendered_force_max_N']) <= DEVICE_MAX_N + 1e-4
+    assert graph.dead() == []
+    assert all(code == 0 for code in graph.stop_all().values())
