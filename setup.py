@@ -62,6 +62,7 @@ setup(
             'onnx>=1.17',
             'onnxruntime>=1.20',
             'openvino>=2024.4',
+            'nncf>=2.14',  # OpenVINO's post-training int8 quantization (the transformer scheme for a ViT)
         ],
         'devices': ['pyserial>=3.5', 'bleak>=0.22'],
         'fem': ['felupe>=11.3'],  # the finite-element reference of the phantom (sim/fem_reference.py)

@@ -27,6 +27,14 @@ is the node's ``auto`` choice for this CPU (printed); ``--precision`` forces one
         [--width 640 --height 480] [--device cpu|cuda] [--precision auto] [--json FILE]
         [--backend torch auto]  (each backend's "after" row in one table)
         [--encoder thread process]  (each encoder's "after" rows in one table) [--encoder-nice 0]
+        [--cpu-threads 1] [--encoder-threads 0]  (the node's cpu_threads and encoder_threads)
+        [--int8]  (each exported backend also with its int8 model: speed only, see below)
+
+With ``--int8`` each exported backend is run a second time with its int8 encoder (onnxruntime's
+QDQ model, NNCF's for OpenVINO), calibrated on 8 random frames. The weights are random, so no accuracy can be
+qualified here: the benchmark writes a qualification record marked as speed only, which no
+real checkpoint gets (a trained one is qualified by ``dafoes evaluate --int8`` on its test
+clips; ``tests/test_inference_int8.py`` checks that bound).
 """
 
 from __future__ import annotations
@@ -44,8 +52,19 @@ import torch
 
 from dafoes_ros.learning.constants import BACKENDS, ENCODERS
 from dafoes_ros.learning.data import DatasetStats, VisualConfig
+from dafoes_ros.learning.inference import export
+from dafoes_ros.learning.inference.backend import ENGINES, int8_record
 from dafoes_ros.learning.inference.precision import PRECISIONS
-from dafoes_ros.learning.models import ModelConfig, build_model, list_models, make_checkpoint, save_checkpoint
+from dafoes_ros.learning.models import (
+    ModelConfig,
+    build_model,
+    list_models,
+    load_checkpoint,
+    make_checkpoint,
+    model_from_checkpoint,
+    save_checkpoint,
+)
+from dafoes_ros.learning.models.config import VIT_MODELS
 from dafoes_ros.msgs import stamp_to_ns
 from dafoes_ros.nodes.force_estimator import ForceEstimator
 from dafoes_ros.nodes.host.inprocess import InProcessHost
@@ -90,12 +109,27 @@ def write_checkpoint(folder: Path, name: str) -> Path:
     return save_checkpoint(folder / f'{name}.pt', ckpt)
 
 
+def speed_only_int8(checkpoint: Path) -> None:
+    """Quantize the random-weight model's encoder per engine and mark it usable, for timing only."""
+    model = model_from_checkpoint(load_checkpoint(checkpoint))
+    assert model.encoder is not None
+    onnx_file = export.export_onnx(model.encoder, model.config.image_size)
+    g = torch.Generator().manual_seed(0)
+    frames = [torch.randn(3, model.config.image_size, model.config.image_size, generator=g).numpy()
+              for _ in range(8)]
+    for engine in ENGINES:
+        file = export.quantize_int8(onnx_file, frames, engine, transformer=model.config.name in VIT_MODELS)
+        export.write_record(onnx_file.parent, int8_record(engine), {
+            'passed': True, 'rise': 0.0, 'file': file.name,
+            'note': 'bench_live_estimator: random weights, calibrated on random frames; speed only'})
+
+
 def pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float('nan')
 
 
 def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace,
-             backend: str = 'torch') -> dict[str, Any]:
+             backend: str = 'torch', int8: bool = False) -> dict[str, Any]:
     """One realtime run of ``args.seconds``; the figures of one mode."""
     host = InProcessHost(realtime=True)
     host.add_node(SyntheticSourceNode, parameters={'camera.width': args.width, 'camera.height': args.height,
@@ -103,6 +137,7 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace,
     node = host.add_node(TimedEstimator, parameters={
         'checkpoint': str(checkpoint), 'encoder': encoder, 'device': args.device, 'precision': args.precision,
         'backend': backend, 'frame_timeout_s': 10.0, 'cpu_threads': args.cpu_threads,
+        'encoder_threads': args.encoder_threads, 'int8': int8,
         'encoder_nice': args.encoder_nice,
         'diagnostics_period_s': 3600.0})
     node.timings.history = {}
@@ -173,6 +208,10 @@ def main() -> None:
     parser.add_argument('--encoder', nargs='+', default=['thread'], choices=workers,
                         help='where "after" encodes frames: worker thread, worker process, or each in turn')
     parser.add_argument('--cpu-threads', type=int, default=1, help="the node's cpu_threads (default 1)")
+    parser.add_argument('--encoder-threads', type=int, default=0,
+                        help="the node's encoder_threads (default 0: cpu_threads)")
+    parser.add_argument('--int8', action='store_true',
+                        help='each exported backend also with its int8 encoder (random weights: speed only)')
     parser.add_argument('--encoder-nice', type=int, default=0,
                         help="process: the node's encoder_nice (default 0)")
     parser.add_argument('--json', type=Path, help='write the figures here')
@@ -180,29 +219,36 @@ def main() -> None:
     print(f'{os.cpu_count()} CPUs, torch {torch.__version__}, device {args.device}, '
           f'{args.width}x{args.height} rgb8 at {CAMERA_HZ:.0f} Hz, states at {STATE_HZ:.0f} Hz, '
           f'{args.seconds:.1f} s per run (wall clock)')
-    header = (f"{'model':6} {'mode':14} {'rate Hz':>8} {'lag p50/p99 ms':>16} {'frame->est p50/p99':>19} "
+    header = (f"{'model':6} {'mode':20} {'rate Hz':>8} {'lag p50/p99 ms':>16} {'frame->est p50/p99':>19} "
               f"{'cb p99':>7} {'exec p99':>8} {'enc p50':>8} {'wait p50':>8} {'supers.':>7}  targets")
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
+        if args.int8:  # the speed-only int8 records stay out of the user's encoder cache
+            os.environ[export.CACHE_ENV] = str(Path(tmp) / 'encoders')
         for name in args.models:
             checkpoint = write_checkpoint(Path(tmp), name)
             uses_images = ModelConfig(name=name).uses_images
-            modes = [('inline', args.backend[0])]
+            if args.int8 and uses_images:
+                speed_only_int8(checkpoint)
+            modes = [('inline', args.backend[0], False)]
             if uses_images:
-                modes += [(e, b) for e in args.encoder for b in args.backend]
+                for e in args.encoder:
+                    modes += [(e, b, False) for b in args.backend]
+                    modes += [(e, b, True) for b in args.backend if args.int8 and b != 'torch']
             results[name] = {}
-            for encoder, backend in modes:
-                r = run_mode(checkpoint, encoder, args, backend)
+            for encoder, backend, int8 in modes:
+                r = run_mode(checkpoint, encoder, args, backend, int8)
                 key = 'before' if encoder == 'inline' else 'after'
                 label = key if uses_images else 'state'
-                parts = [encoder] * (args.encoder != ['thread']) + [backend] * (len(args.backend) > 1)
+                named = len(args.backend) > 1 or args.int8
+                parts = [encoder] * (args.encoder != ['thread']) + [backend] * named + ['int8'] * int8
                 if encoder != 'inline' and parts:
                     key = label = '-'.join(['after', *parts])
                 results[name][key] = r
                 print(f'{name} {label}: precision {r["precision"]}; backend {r["backend"]}')
                 if encoder == 'inline':
                     print(header)
-                print(f"{name:6} {label:14} {r['rate_hz']:8.1f} "
+                print(f"{name:6} {label:20} {r['rate_hz']:8.1f} "
                       f"{r['lag_ms_p50']:7.1f}/{r['lag_ms_p99']:8.1f} "
                       f"{r['frame_to_estimate_ms_p50']:9.1f}/{r['frame_to_estimate_ms_p99']:9.1f} "
                       f"{r['state_callback_ms_p99']:7.2f} {r['executor_callback_ms_p99']:8.1f} "

@@ -25,9 +25,10 @@ float32 on the same inputs.
 
 The encoder table: one 256 x 256 frame through the frame encoder alone, per backend
 (``dafoes_ros.learning.inference.backend``): torch float32, torch bfloat16 (channels-last
-for a ResNet), onnxruntime float32, OpenVINO float32 and bfloat16, and int8 (onnxruntime
-static quantization calibrated on 8 random frames, run by onnxruntime and OpenVINO; on a
-trained checkpoint ``dafoes evaluate --int8`` decides whether it may run), each with its
+for a ResNet), onnxruntime float32, OpenVINO float32 and bfloat16, and int8 calibrated on 8
+random frames (onnxruntime: its static QDQ quantization; OpenVINO: NNCF's, the transformer
+scheme for a ViT; on a trained checkpoint ``dafoes evaluate --int8`` decides whether it may
+run), each with its
 largest feature deviation from torch float32 relative to the features' scale. Run:
 ``.venv/bin/python benchmarks/bench_models.py [--passes 20] [--precision auto] [--models cnn vit]
 [--encoders-only]``
@@ -49,18 +50,28 @@ from dafoes_ros.learning.inference.precision import PRECISIONS, Precision, choos
 from dafoes_ros.learning.inference.streaming import StreamingEstimator
 from dafoes_ros.learning.models import ForceModel, ModelConfig, build_model, list_models, parameter_count
 from dafoes_ros.learning.models.blocks import DenseBlock
+from dafoes_ros.learning.models.config import VIT_MODELS
 
 #: Reference figures measured on this machine (PAPER.md), ms per prediction.
 REFERENCE_MS = {'fc': 0.4, 'cnn': 70.0, 'vit': 121.0, 'rcnn': 325.0, 'rvit': 565.0}
 #: State updates per camera frame in the rig's stream (200 Hz / 30 Hz).
 STATES_PER_FRAME = 200.0 / 30.0
 SIZE = 256
+#: Idle time before each timed encoder pass (see :func:`interleaved_ms`).
+ENGINE_GAP_S = 0.05
 
 
 def interleaved_ms(
-    fns: dict[str, Callable[[], object]], passes: int, repeats: dict[str, int] | None = None
+    fns: dict[str, Callable[[], object]],
+    passes: int,
+    repeats: dict[str, int] | None = None,
+    gap_s: float = 0.0,
 ) -> dict[str, float]:
-    """Median ms per call of each function, timed round-robin so that all see the same load."""
+    """Median ms per call of each function, timed round-robin so that all see the same load.
+
+    ``gap_s`` idles before each timed call: the thread pool of the engine before (torch's OpenMP,
+    onnxruntime's) busy-waits after its work and would take the cores from the next one.
+    """
     repeats = repeats or {}
     for fn in fns.values():
         fn()
@@ -69,6 +80,7 @@ def interleaved_ms(
     for _ in range(passes):
         for key, fn in fns.items():
             n = repeats.get(key, 1)
+            time.sleep(gap_s)
             start = time.perf_counter()
             for _ in range(n):
                 fn()
@@ -190,10 +202,11 @@ def encoder_table(names: list[str], passes: int, threads: int = 2) -> None:
             memory_format=torch.channels_last if bf16.channels_last else torch.contiguous_format)
         runs['torch bfloat16'] = lambda m=fast, x=fast_frame: m(x).float()
         onnx_file = export.export_onnx(model.encoder, SIZE)
-        int8_file = export.quantize_int8(onnx_file, calibration)
+        ort_int8 = export.quantize_int8(onnx_file, calibration)
+        ov_int8 = export.quantize_int8(onnx_file, calibration, 'openvino', transformer=name in VIT_MODELS)
         exports = (('onnxruntime', 'float32', onnx_file), ('openvino', 'float32', onnx_file),
-                   ('openvino', 'bfloat16', onnx_file), ('onnxruntime', 'int8', int8_file),
-                   ('openvino', 'int8', int8_file))
+                   ('openvino', 'bfloat16', onnx_file), ('onnxruntime', 'int8', ort_int8),
+                   ('openvino', 'int8', ov_int8))
         for engine, compute, file in exports:
             enc = export.load_exported(file, engine, compute, threads=threads)
             runs[f'{engine} {compute}'] = lambda m=enc: m(frame)
@@ -201,7 +214,7 @@ def encoder_table(names: list[str], passes: int, threads: int = 2) -> None:
             ref = runs['torch float32']()
             scale = float(ref.pow(2).mean().sqrt())
             dev = {k: float((fn() - ref).abs().max()) / scale for k, fn in runs.items()}
-            ms = interleaved_ms(runs, passes)
+            ms = interleaved_ms(runs, passes, gap_s=ENGINE_GAP_S)
         best = min(ms, key=ms.__getitem__)
         for key, value in ms.items():
             verdict = 'met' if value <= 25.0 else 'NOT met'

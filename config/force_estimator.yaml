@@ -6,6 +6,7 @@ force_estimator:
                                          # topics replace topics.state/image/camera_info/tf_static; '' = RigState
     device: auto                         # auto (cuda when available) | cpu | cuda
     cpu_threads: 1                       # torch CPU threads; more spin idle cores between states (0: torch's default)
+    encoder_threads: 0                   # the frame encoder's threads (torch worker, onnxruntime, OpenVINO); 0: cpu_threads
     encoder: thread                      # thread: frames encoded on a worker thread, newest wins | process: the same
                                          # in a worker process (own GIL; docs/live_estimator.md: measured, thread
                                          # stays the default) | inline (deterministic)

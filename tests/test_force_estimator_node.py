@@ -19,7 +19,8 @@ from dafoes_ros.errors import ModelError, ParameterError
 from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
 from dafoes_ros.learning.evaluation.contact import NOISE_KEY
-from dafoes_ros.learning.inference import LiveForceEstimator
+from dafoes_ros.learning.inference import LiveForceEstimator, export
+from dafoes_ros.learning.inference.frame_encoder import ThreadedEncoder
 from dafoes_ros.learning.inference.ood import IMAGE_LIMIT
 from dafoes_ros.learning.models import FORMAT_VERSION, load_checkpoint, save_checkpoint
 from dafoes_ros.msgs import stamp_to_ns
@@ -244,6 +245,17 @@ def test_the_encoder_backend_is_chosen_and_reported(checkpoint: Path, backend: s
         assert values['backend'].startswith('openvino float32; parity')
     else:
         assert 'auto' in values['backend'] and 'onnxruntime float32' in values['backend']
+
+
+def test_the_encoder_gets_its_own_thread_count(checkpoint: Path) -> None:
+    for params, threads in (({'encoder_threads': 2}, 2), ({}, 1)):
+        _, node, _ = rig(checkpoint, backend='openvino', encoder='thread', cpu_threads=1, **params)
+        engine = node.estimator.model.encoder
+        assert isinstance(node.encoder, ThreadedEncoder) and node.encoder.threads == threads
+        assert isinstance(engine, export.ExportedEncoder) and engine.threads == threads
+        node.encoder.close()
+    with pytest.raises(ParameterError, match='parameter encoder_threads must be >= 0, got -1'):
+        rig(checkpoint, encoder_threads=-1)
 
 
 def test_an_unknown_backend_is_refused_naming_the_parameter(checkpoint: Path) -> None:

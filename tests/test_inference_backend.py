@@ -12,7 +12,7 @@ from test_inference_live import rig_stream, write_checkpoint
 
 from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.inference import LiveForceEstimator, backend, export
-from dafoes_ros.learning.inference.backend import INT8_RECORD, choose_backend
+from dafoes_ros.learning.inference.backend import choose_backend, int8_record
 from dafoes_ros.learning.models import load_checkpoint, model_from_checkpoint
 
 SHIPPED = Path(__file__).resolve().parents[1] / 'models' / 'rvit-mixed.pt'
@@ -152,7 +152,7 @@ def test_an_int8_encoder_that_failed_its_bound_is_refused(rcnn: Path) -> None:
     model = model_from_checkpoint(ckpt)
     onnx_file = export.export_onnx(model.encoder, model.config.image_size)
     record = {'passed': False, 'rise': 0.051, 'file': onnx_file.name}
-    export.write_record(onnx_file.parent, INT8_RECORD, record)
+    export.write_record(onnx_file.parent, int8_record('openvino'), record)
     with pytest.raises(ModelError, match=r'raised the in-contact RMSE by 5.1 % \(at most 3 %\): refused'):
         choose_backend(model, 'openvino', force_std=ckpt['normalization']['force_std'], int8=True)
-    (onnx_file.parent / f'{INT8_RECORD}.json').unlink()
+    (onnx_file.parent / f"{int8_record('openvino')}.json").unlink()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from test_sim_rig import SHORT
 
 from dafoes_ros.cli import sim as sim_cli
+from dafoes_ros.cli.main import main
 from dafoes_ros.errors import ModelError
 from dafoes_ros.learning.constants import INT8_MAX_RISE
 from dafoes_ros.learning.data import (
@@ -23,17 +25,24 @@ from dafoes_ros.learning.evaluation import predict
 from dafoes_ros.learning.evaluation.contact import in_contact
 from dafoes_ros.learning.evaluation.int8 import calibration_frames, card_section, qualify_int8
 from dafoes_ros.learning.inference import export
-from dafoes_ros.learning.inference.backend import choose_backend
+from dafoes_ros.learning.inference.backend import ENGINES, choose_backend
 from dafoes_ros.learning.models import load_checkpoint, model_from_checkpoint
 from dafoes_ros.sim.scene import scene_from_dict
 
 SHIPPED = Path(__file__).resolve().parents[1] / 'models' / 'rvit-mixed.pt'
 
 
-def test_int8_runs_only_where_the_in_contact_rmse_rises_at_most_3_percent(tmp_path: Path) -> None:
+@pytest.fixture(scope='module')
+def palpation(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Three simulated palpation clips (their dataset folder)."""
     scene = scene_from_dict({**SHORT, 'camera': {'width': 160, 'height': 120}})
-    made = sim_cli.simulate(scene, 3, tmp_path / 'sim')
-    root = made[0][1].parent
+    made = sim_cli.simulate(scene, 3, tmp_path_factory.mktemp('int8') / 'sim')
+    return made[0][1].parent
+
+
+def test_int8_runs_only_where_the_in_contact_rmse_rises_at_most_3_percent(palpation: Path,
+                                                                          tmp_path: Path) -> None:
+    root = palpation
     ckpt = load_checkpoint(SHIPPED)
     model = model_from_checkpoint(ckpt)
     visual = VisualConfig.from_dict(ckpt['image_pipeline'])
@@ -46,26 +55,47 @@ def test_int8_runs_only_where_the_in_contact_rmse_rises_at_most_3_percent(tmp_pa
                    for ds in (splits.test, splits.train))
     calibration = calibration_frames(train, visual, count=16)
     assert len(calibration) == 16
-    report = qualify_int8(model, test, ckpt['normalization'], visual, calibration)
-    # recompute the int8 figure independently from the stored file
-    int8 = model_from_checkpoint(ckpt)
-    folder = export.export_onnx(int8.encoder, int8.config.image_size).parent
-    int8.encoder = export.load_exported(folder / report.file, 'onnxruntime', 'int8')
-    clips = predict(int8, test, ckpt['normalization'], passes=1, visual=visual, progress=False)
-    target = np.concatenate([c.target for c in clips])
-    pred = np.concatenate([c.mean_prediction for c in clips])
-    mask = in_contact(target)
-    assert report.contact_samples == mask.sum() > 20
-    assert report.rmse_contact_int8_n == pytest.approx(np.sqrt(np.mean((pred[mask] - target[mask]) ** 2)))
-    assert report.rise == pytest.approx(report.rmse_contact_int8_n / report.rmse_contact_float32_n - 1)
-    assert report.passed == (report.rise <= INT8_MAX_RISE)
     std = ckpt['normalization']['force_std']
-    if report.passed:
-        chosen = choose_backend(model_from_checkpoint(ckpt), 'onnxruntime', force_std=std, int8=True)
-        assert chosen.compute == 'int8'
-    else:
-        with pytest.raises(ModelError, match='refused'):
-            choose_backend(model_from_checkpoint(ckpt), 'onnxruntime', force_std=std, int8=True)
+    reports = []
+    for engine in ENGINES:  # onnxruntime's QDQ model, and NNCF's (transformer scheme) for OpenVINO
+        report = qualify_int8(model, test, ckpt['normalization'], visual, calibration, engine=engine)
+        reports.append(report)
+        assert report.engine == engine
+        # recompute the int8 figure independently from the stored file
+        int8 = model_from_checkpoint(ckpt)
+        folder = export.export_onnx(int8.encoder, int8.config.image_size).parent
+        int8.encoder = export.load_exported(folder / report.file, engine, 'int8')
+        clips = predict(int8, test, ckpt['normalization'], passes=1, visual=visual, progress=False)
+        target = np.concatenate([c.target for c in clips])
+        pred = np.concatenate([c.mean_prediction for c in clips])
+        mask = in_contact(target)
+        assert report.contact_samples == mask.sum() > 20
+        assert report.rmse_contact_int8_n == pytest.approx(np.sqrt(np.mean((pred[mask] - target[mask]) ** 2)))
+        assert report.rise == pytest.approx(report.rmse_contact_int8_n / report.rmse_contact_float32_n - 1)
+        assert report.passed == (report.rise <= INT8_MAX_RISE)
+        if report.passed:
+            chosen = choose_backend(model_from_checkpoint(ckpt), engine, force_std=std, int8=True)
+            assert (chosen.name, chosen.compute) == (engine, 'int8')
+        else:
+            with pytest.raises(ModelError, match='refused'):
+                choose_backend(model_from_checkpoint(ckpt), engine, force_std=std, int8=True)
+    assert reports[0].file.endswith('.onnx') and reports[1].file.endswith('.xml')
     card = card_section({'backend': 'onnxruntime', 'compute': 'int8', 'description': 'x', 'parity_n': None,
-                         'int8': report.to_dict()})
-    assert f"{report.rmse_contact_int8_n:.4f}" in card and ('qualified' in card) == report.passed
+                         'int8': [r.to_dict() for r in reports]})
+    for report in reports:
+        assert f'int8 on {report.engine}' in card and f"{report.rmse_contact_int8_n:.4f}" in card
+    assert card.count('qualified') == sum(r.passed for r in reports)
+
+
+def test_evaluate_qualifies_int8_on_every_engine_and_writes_the_card(palpation: Path, tmp_path: Path) -> None:
+    out = tmp_path / 'eval'
+    argv = ['evaluate', str(SHIPPED), '--source', str(palpation), '--out', str(out), '--backend', 'auto',
+            '--int8', '--passes', '1', '--no-plots', '--no-progress']
+    assert main(argv) == 0
+    backend = json.loads((out / 'summary.json').read_text())['encoder_backend']
+    assert [q['engine'] for q in backend['int8']] == list(ENGINES)
+    card = (out / 'model_card_backend.md').read_text()
+    for q in backend['int8']:
+        assert f"int8 on {q['engine']}" in card and f"{q['rmse_contact_int8_n']:.4f}" in card
+    if any(q['passed'] for q in backend['int8']):  # auto then weighed the int8 encoders too
+        assert 'int8' in backend['description']

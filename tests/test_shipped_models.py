@@ -43,8 +43,9 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     out = tmp_path_factory.mktemp('rig')
     sessions = [{'operator': {'duration_s': 10.0}, 'camera': {'width': 160, 'height': 120}, 'seed': seed}
                 for seed in SESSION_SEEDS]
-    return [Path(clip.bag) for session in sessions
-            for clip, _ in sim_cli.simulate(scene_from_dict(session), 1, out / str(session['seed']), convert=False)]
+    made = [sim_cli.simulate(scene_from_dict(session), 1, out / str(session['seed']), convert=False)
+            for session in sessions]
+    return [Path(clip.bag) for session in made for clip, _ in session]
 
 
 @pytest.mark.parametrize('model', SHIPPED, ids=[p.stem for p in SHIPPED])
@@ -54,7 +55,8 @@ def test_a_shipped_model_estimates_live_on_the_simulated_rig(model: Path, bags: 
     errors, mean_errors = [], []
     for bag in bags:
         result = replay_bag(bag, ReplayConfig(model))
-        assert len(result.estimates) >= 0.8 * result.inputs['state']  # the recurrent ones wait for their window
+        # the recurrent ones wait for their window
+        assert len(result.estimates) >= 0.8 * result.inputs['state']
         assert np.all(np.isfinite(result.estimates)) and np.abs(result.estimates).max() < 20.0
         reference = np.stack([np.interp(result.stamps_ns, result.reference_stamps_ns, result.reference[:, k])
                               for k in range(3)], axis=1)
@@ -64,7 +66,7 @@ def test_a_shipped_model_estimates_live_on_the_simulated_rig(model: Path, bags: 
     rmse = float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
     mean_rmse = float(np.sqrt(np.mean(np.concatenate(mean_errors) ** 2)))
     # A broken pipeline (slots out of order, normalization lost) errs by several times this.
-    assert rmse < 2.0 * mean_rmse, f'{model.name}: {rmse:.3f} N against its training mean\'s {mean_rmse:.3f} N'
+    assert rmse < 2.0 * mean_rmse, f"{model.name}: {rmse:.3f} N against its training mean's {mean_rmse:.3f} N"
     if ckpt['model_config']['name'] not in STATE_ONLY_MODELS:
         # The image models see the surface the state cannot: they beat their training mean (the cards
         # say by how much). The state-only FC does not, on this rig (its card, Known limits).

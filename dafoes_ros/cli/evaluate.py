@@ -141,22 +141,25 @@ def _choose_backend(args: argparse.Namespace, model: ForceModel, ckpt: Mapping[s
     from dafoes_ros.learning.evaluation.int8 import calibration_frames, qualify_int8
     from dafoes_ros.learning.inference.backend import ENGINES, choose_backend
 
-    report = None
+    reports = []
     if args.int8:
         if args.backend == 'torch':
             raise ModelError('evaluate: --int8 needs --backend onnxruntime, openvino or auto')
-        engine = args.backend if args.backend in ENGINES else ENGINES[0]
         calibration = calibration_frames(train if len(train) else test, visual)  # type: ignore[arg-type]
-        report = qualify_int8(model, test, ckpt['normalization'], visual, calibration, engine=engine,
-                              batch_size=args.batch_size)
-        if not report.passed:
-            log.warning('int8 encoder refused: in-contact RMSE %+.1f %% (%.4f -> %.4f N); evaluating %s '
-                        'without it', report.rise * 100, report.rmse_contact_float32_n,
-                        report.rmse_contact_int8_n, args.backend)
+        for engine in ENGINES if args.backend == 'auto' else (args.backend,):
+            report = qualify_int8(model, test, ckpt['normalization'], visual, calibration, engine=engine,
+                                  batch_size=args.batch_size)
+            reports.append(report)
+            if not report.passed:
+                log.warning('%s int8 encoder refused: in-contact RMSE %+.1f %% (%.4f -> %.4f N)', engine,
+                            report.rise * 100, report.rmse_contact_float32_n, report.rmse_contact_int8_n)
+    passed = any(r.passed for r in reports)
+    if reports and not passed:
+        log.warning('evaluating %s without int8', args.backend)
     backend = choose_backend(model, args.backend, force_std=ckpt['normalization']['force_std'],
-                             device=next(model.parameters()).device, int8=bool(report and report.passed))
+                             device=next(model.parameters()).device, int8=passed)
     return {'backend': backend.name, 'compute': backend.compute, 'description': backend.describe(),
-            'parity_n': backend.parity_n, 'int8': None if report is None else report.to_dict()}
+            'parity_n': backend.parity_n, 'int8': [r.to_dict() for r in reports] or None}
 
 
 def run(args: argparse.Namespace) -> int:

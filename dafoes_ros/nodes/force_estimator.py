@@ -132,6 +132,10 @@ class ForceEstimatorConfig:
     #: more, OpenMP's idle workers spin between the 5 ms state updates (measured here: 6 ms of
     #: CPU per step with 2 threads). 0: torch's default (one per core).
     cpu_threads: int = 1
+    #: Intra-op threads of the frame encoder (torch in the worker, onnxruntime or OpenVINO), apart
+    #: from the state path's ``cpu_threads``; 0: ``cpu_threads``. An encoder that is given cores
+    #: of its own (``encoder_cpus``) can use them all while the state path stays on one thread.
+    encoder_threads: int = 0
     #: 'thread' (a worker thread, newest frame wins), 'process' (a worker process, newest frame
     #: wins) or 'inline' (in the frame callback).
     encoder: str = 'thread'
@@ -281,14 +285,19 @@ class ForceEstimator(Node):
             raise ParameterError(
                 f'node {ctx.name!r}: parameter cpu_threads must be >= 0, got {cfg.cpu_threads}'
             )
+        if cfg.encoder_threads < 0:
+            raise ParameterError(
+                f'node {ctx.name!r}: parameter encoder_threads must be >= 0, got {cfg.encoder_threads}'
+            )
         if cfg.cpu_threads:
             torch.set_num_threads(cfg.cpu_threads)
+        encoder_threads = cfg.encoder_threads or cfg.cpu_threads
         try:
             self.estimator = LiveForceEstimator.from_file(cfg.checkpoint, device=self.device,
                                                           precision=cfg.precision,
                                                           channels_last=cfg.channels_last,
                                                           backend=cfg.backend, int8=cfg.int8,
-                                                          threads=cfg.cpu_threads)
+                                                          threads=encoder_threads)
         except ModelError as exc:
             raise ModelError(f'node {ctx.name!r}: parameter checkpoint: {exc}') from None
         self.counts: Counter[str] = Counter()
@@ -313,13 +322,13 @@ class ForceEstimator(Node):
         self.encoder: InlineEncoder | ThreadedEncoder | ProcessEncoder
         if cfg.encoder == 'process' and self.estimator.uses_images:
             spec = WorkerSpec.resolved(cfg.checkpoint, self.estimator.backend, device=self.device,
-                                       threads=cfg.cpu_threads, nice=cfg.encoder_nice, cpus=cfg.encoder_cpus)
+                                       threads=encoder_threads, nice=cfg.encoder_nice, cpus=cfg.encoder_cpus)
             try:
                 self.encoder = ProcessEncoder(spec, restarts=cfg.encoder_restarts)
             except ModelError as exc:
                 raise ModelError(f'node {ctx.name!r}: parameter encoder: {exc}') from None
         elif cfg.encoder == 'thread':
-            self.encoder = ThreadedEncoder(self.estimator.encode_frame, self.device, threads=cfg.cpu_threads)
+            self.encoder = ThreadedEncoder(self.estimator.encode_frame, self.device, threads=encoder_threads)
         else:
             self.encoder = InlineEncoder(self.estimator.encode_frame, round(cfg.encoder_latency_ms * 1e6))
         ctx.add_on_shutdown(self.encoder.close)

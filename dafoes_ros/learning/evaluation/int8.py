@@ -1,12 +1,13 @@
 """Whether the int8 encoder may run: its in-contact RMSE on the test clips against float32's.
 
-:func:`qualify_int8` quantizes the encoder's ONNX export (onnxruntime static quantization,
-calibrated on frames of the calibration set: :func:`calibration_frames`), predicts the test
-set with the float32 torch encoder and with the int8 one, and compares the RMSE over the
+:func:`qualify_int8` quantizes the encoder's ONNX export for one engine, calibrated on frames
+of the calibration set (:func:`calibration_frames`): onnxruntime's static quantization, or
+NNCF's for OpenVINO (its transformer scheme for a ViT encoder). It predicts the test set with
+the float32 torch encoder and with the int8 one on that engine, and compares the RMSE over the
 in-contact samples (label |F| > 0.3 N). The int8 encoder qualifies where it rises by at most
 :data:`~dafoes_ros.learning.constants.INT8_MAX_RISE`; the result is stored beside the export
-(``int8.json``), where :func:`~dafoes_ros.learning.inference.backend.choose_backend` reads it,
-and returned for the model card (:func:`card_section`).
+(``int8-<engine>.json``), where :func:`~dafoes_ros.learning.inference.backend.choose_backend`
+reads it, and returned for the model card (:func:`card_section`).
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ from dafoes_ros.learning.data.visual import normalize_images
 from dafoes_ros.learning.evaluation.contact import in_contact
 from dafoes_ros.learning.evaluation.evaluate import ClipPredictions, predict
 from dafoes_ros.learning.inference import export
-from dafoes_ros.learning.inference.backend import INT8_RECORD
+from dafoes_ros.learning.inference.backend import int8_record
 from dafoes_ros.learning.models import ForceModel
+from dafoes_ros.learning.models.config import VIT_MODELS
 
 #: Frames of the calibration set int8 is calibrated on.
 CALIBRATION_FRAMES = 32
@@ -87,7 +89,8 @@ def qualify_int8(model: ForceModel, test: Dataset, normalization: Mapping[str, A
     if encoder is None or isinstance(encoder, export.ExportedEncoder):
         raise ModelError(f'int8 qualification: {model.config.name} needs its torch image encoder')
     onnx_file = export.export_onnx(encoder, model.config.image_size)
-    quantized = export.quantize_int8(onnx_file, calibration)
+    vit = model.config.name in VIT_MODELS
+    quantized = export.quantize_int8(onnx_file, calibration, engine, transformer=vit)
     kwargs: dict[str, Any] = {'passes': 1, 'batch_size': batch_size, 'visual': visual, 'progress': False}
     reference, n = contact_rmse(predict(model, test, normalization, **kwargs))
     model.encoder = export.load_exported(quantized, engine, 'int8', threads=threads)
@@ -98,7 +101,7 @@ def qualify_int8(model: ForceModel, test: Dataset, normalization: Mapping[str, A
     rise = got / reference - 1.0 if reference > 0 else float('inf')
     report = Int8Report(engine, quantized.name, len(calibration), n, reference, got, rise,
                         rise <= INT8_MAX_RISE)
-    export.write_record(onnx_file.parent, INT8_RECORD, report.to_dict())
+    export.write_record(onnx_file.parent, int8_record(engine), report.to_dict())
     return report
 
 
@@ -108,10 +111,11 @@ def card_section(backend: Mapping[str, Any]) -> str:
              f"Evaluated with `{backend['backend']}` ({backend['compute']}): {backend['description']}.", '']
     if backend.get('parity_n') is not None:
         lines += [f"Estimate against torch float32 on the parity probe: {backend['parity_n']:.2e} N.", '']
-    q = backend.get('int8')
-    if q:
+    reports = backend.get('int8') or []
+    for q in reports:
         verdict = 'qualified' if q['passed'] else f'refused (more than {INT8_MAX_RISE * 100:.0f} %)'
-        lines += ['| precision | in-contact RMSE (N) | samples |', '|---|---|---|',
+        lines += [f"int8 on {q['engine']}:", '',
+                  '| precision | in-contact RMSE (N) | samples |', '|---|---|---|',
                   f"| float32 (torch) | {q['rmse_contact_float32_n']:.4f} | {q['contact_samples']} |",
                   f"| int8 ({q['engine']}) | {q['rmse_contact_int8_n']:.4f} | {q['contact_samples']} |", '',
                   f"int8 rise {q['rise'] * 100:+.2f} %, calibrated on {q['calibration_frames']} frames: "

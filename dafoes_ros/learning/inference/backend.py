@@ -8,9 +8,10 @@ decoder (MLP or LSTM) stays torch float32. :func:`choose_backend` takes a parame
 - ``onnxruntime`` / ``openvino``: the float32 encoder exported to ONNX
   (:mod:`dafoes_ros.learning.inference.export`, cached by the weights' hash) and run on the CPU.
   OpenVINO computes in bfloat16 where the torch precision is 16-bit (native bfloat16 CPUs),
-  else float32; onnxruntime in float32. With ``int8``, both run the int8 model
-  :func:`~dafoes_ros.learning.evaluation.int8.qualify_int8` stored, and only if its in-contact
-  RMSE rose by at most :data:`INT8_MAX_RISE`;
+  else float32; onnxruntime in float32. With ``int8``, each runs the int8 model
+  :func:`~dafoes_ros.learning.evaluation.int8.qualify_int8` quantized and measured for that
+  engine (onnxruntime's QDQ model; NNCF's for OpenVINO), and only if its in-contact RMSE rose
+  by at most :data:`INT8_MAX_RISE`;
 - ``auto``: each candidate above that loads is checked for parity, the passing ones are timed
   (one frame, interleaved, median), the fastest is kept. The decision is cached beside the
   export, keyed by the CPU, the thread count and the options: a restart reuses it (its
@@ -43,9 +44,12 @@ from dafoes_ros.learning.models import ForceModel
 
 #: Parity of a float32 backend with torch, on the estimate (N).
 PARITY_N = 1e-3
-#: The qualification record of an int8 encoder, in the export's cache folder.
-INT8_RECORD = 'int8'
 ENGINES = ('onnxruntime', 'openvino')
+
+
+def int8_record(engine: str) -> str:
+    """The name of ``engine``'s int8 qualification record, in the export's cache folder."""
+    return f'int8-{engine}'
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,11 +111,11 @@ def _torch_copy(model: ForceModel, precision: Precision) -> nn.Module:
     return copy.deepcopy(model.encoder).to(precision.dtype).to(memory_format=fmt).eval()
 
 
-def _int8_file(folder: Path) -> tuple[Path | None, str]:
-    """The qualified int8 file of an export (None and why not, when there is none)."""
-    record = export.read_record(folder, INT8_RECORD)
+def _int8_file(folder: Path, engine: str) -> tuple[Path | None, str]:
+    """The qualified int8 file of an export for ``engine`` (None and why not, when there is none)."""
+    record = export.read_record(folder, int8_record(engine))
     if record is None:
-        return None, 'no int8 qualification (dafoes evaluate --backend onnxruntime --int8 makes one)'
+        return None, f'no int8 qualification (dafoes evaluate --backend {engine} --int8 makes one)'
     rise = float(record.get('rise', float('inf')))  # type: ignore[arg-type]
     if not record.get('passed'):
         return None, (f'int8 raised the in-contact RMSE by {rise * 100:.1f} % '
@@ -119,7 +123,8 @@ def _int8_file(folder: Path) -> tuple[Path | None, str]:
     file = folder / str(record.get('file', ''))
     if not file.is_file():
         return None, f'the qualified int8 model {file} is missing'
-    return file, f'int8 qualified: in-contact RMSE {rise * 100:+.1f} %'
+    note = f" ({record['note']})" if record.get('note') else ''
+    return file, f'int8 qualified: in-contact RMSE {rise * 100:+.1f} %{note}'
 
 
 def _timed_ms(candidates: Sequence[_Candidate], frame: torch.Tensor, passes: int,
@@ -168,7 +173,7 @@ class _Chooser:
         """Export (cached) and load for ``engine``; raises ModelError when it cannot."""
         assert self.model.encoder is not None
         if compute == 'int8':
-            file, why = _int8_file(self.folder)
+            file, why = _int8_file(self.folder, engine)
             if file is None:
                 raise ModelError(f'{engine} int8: {why}')
             self.notes.append(why)

@@ -4,12 +4,14 @@
   cached under :func:`cache_dir` keyed by a hash of the encoder's weights and config (the
   checkpoint file is never touched; a cached file is reused, never trusted blindly: the
   backend's parity check runs on every start).
-* :func:`quantize_int8`: onnxruntime's post-training static quantization (QDQ, per-channel
-  int8 weights) calibrated on preprocessed frames, cached beside the float32 export.
+* :func:`quantize_int8`: post-training static quantization calibrated on preprocessed frames,
+  per engine, cached beside the float32 export: onnxruntime's (QDQ, per-channel int8 weights),
+  and for OpenVINO, NNCF's (OpenVINO's own quantizer; its transformer scheme for a ViT, which
+  keeps LayerNorm, softmax and GELU in floating point).
 * :class:`ExportedEncoder`: an ``nn.Module`` in place of ``ForceModel.encoder`` that runs an
   onnxruntime session or an OpenVINO compiled model; the rest of the model stays torch.
 
-onnxruntime and OpenVINO are imported only when used (the command line stays free of them).
+onnxruntime, OpenVINO and NNCF are imported only when used (the command line stays free of them).
 """
 
 from __future__ import annotations
@@ -107,23 +109,52 @@ def _float32_copy(module: nn.Module) -> nn.Module:
     return copy.deepcopy(module).float().to(memory_format=torch.contiguous_format)
 
 
-def quantize_int8(onnx_file: Path, frames: Sequence[np.ndarray]) -> Path:
-    """The int8 model of ``onnx_file`` (QDQ, per-channel weights), calibrated on ``frames``.
-
-    ``frames`` are preprocessed images [3, S, S] float32 (the calibration set); cached beside
-    ``onnx_file`` as ``encoder-int8.onnx`` with the calibration's hash, re-made when it differs.
-
-    Raises:
-        ModelError: Without frames, or when onnxruntime cannot quantize the model.
-
-    """
+def _calibration(frames: Sequence[np.ndarray]) -> tuple[np.ndarray, str]:
+    """The calibration frames as one float32 batch, and a hash naming it."""
     if not frames:
         raise ModelError('int8 quantization: no calibration frames')
     batch = np.stack([np.asarray(f, dtype=np.float32) for f in frames])
-    calibration = hashlib.sha256(batch.tobytes()).hexdigest()[:16]
-    target = onnx_file.with_name(f'encoder-int8-{calibration}.onnx')
+    return batch, hashlib.sha256(batch.tobytes()).hexdigest()[:16]
+
+
+def quantize_int8(onnx_file: Path, frames: Sequence[np.ndarray], engine: str = 'onnxruntime', *,
+                  transformer: bool = False) -> Path:
+    """The int8 model of ``onnx_file`` for ``engine``, calibrated on ``frames``, cached.
+
+    ``frames`` are preprocessed images [3, S, S] float32 (the calibration set). onnxruntime:
+    its static quantization (QDQ, per-channel int8 weights), ``encoder-int8-<hash>.onnx``.
+    openvino: NNCF's post-training quantization of the OpenVINO model, with its transformer
+    scheme where ``transformer`` (a ViT encoder), ``encoder-int8-openvino-<hash>.xml`` and its
+    ``.bin``. Re-made when the calibration's hash differs.
+
+    Raises:
+        ModelError: Without frames, an unknown engine, or a quantization that fails.
+
+    """
+    batch, calibration = _calibration(frames)
+    if engine == 'onnxruntime':
+        target = onnx_file.with_name(f'encoder-int8-{calibration}.onnx')
+    elif engine == 'openvino':
+        kind = '-transformer' if transformer else ''
+        target = onnx_file.with_name(f'encoder-int8-openvino{kind}-{calibration}.xml')
+    else:
+        valid = ', '.join(ENGINE_PRECISIONS)
+        raise ModelError(f'int8 quantization: unknown engine {engine!r}; valid: {valid}')
     if target.is_file():
         return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if engine == 'onnxruntime':
+            _onnxruntime_int8(onnx_file, batch, target)
+        else:
+            _openvino_int8(onnx_file, batch, target, transformer)
+    except Exception as exc:  # onnxruntime, OpenVINO and NNCF raise many types
+        why = f'{type(exc).__name__}: {exc}'
+        raise ModelError(f'{engine} int8 quantization of {onnx_file} failed: {why}') from None
+    return target
+
+
+def _onnxruntime_int8(onnx_file: Path, batch: np.ndarray, target: Path) -> None:
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
@@ -144,11 +175,25 @@ def quantize_int8(onnx_file: Path, frames: Sequence[np.ndarray]) -> Path:
         finally:
             prepared.unlink(missing_ok=True)
 
-    try:
-        _atomic_write(target, write)
-    except Exception as exc:  # onnxruntime raises many types
-        raise ModelError(f'int8 quantization of {onnx_file} failed: {type(exc).__name__}: {exc}') from None
-    return target
+    _atomic_write(target, write)
+
+
+def _openvino_int8(onnx_file: Path, batch: np.ndarray, target: Path, transformer: bool) -> None:
+    # NNCF's telemetry (through openvino-telemetry) sends usage events unless opted out: no network here
+    os.environ['OPENVINO_TELEMETRY_OPTOUT'] = '1'
+    import nncf
+    import openvino as ov
+
+    model = ov.Core().read_model(str(onnx_file))
+    options = {'model_type': nncf.ModelType.TRANSFORMER} if transformer else {}
+    quantized = nncf.quantize(model, nncf.Dataset([batch[i:i + 1] for i in range(len(batch))]),
+                              subset_size=len(batch), **options)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        saved = Path(tmp) / target.name
+        ov.save_model(quantized, str(saved), compress_to_fp16=False)
+        # OpenVINO reads the .bin of the .xml's name: the weights first, the .xml (the cache hit) last
+        os.replace(saved.with_suffix('.bin'), target.with_suffix('.bin'))
+        os.replace(saved, target)
 
 
 def onnxruntime_runner(onnx_file: Path, threads: int = 0) -> Runner:
@@ -159,6 +204,9 @@ def onnxruntime_runner(onnx_file: Path, threads: int = 0) -> Runner:
     options.intra_op_num_threads = max(0, threads)
     options.inter_op_num_threads = 1
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # no busy-waiting of the pool's threads between frames: they would take the cores the state
+    # path (and, while `auto` measures, the other candidates) need
+    options.add_session_config_entry('session.intra_op.allow_spinning', '0')
     try:
         session = ort.InferenceSession(str(onnx_file), options, providers=['CPUExecutionProvider'])
     except Exception as exc:  # onnxruntime's own exception types
@@ -167,7 +215,7 @@ def onnxruntime_runner(onnx_file: Path, threads: int = 0) -> Runner:
 
 
 def openvino_runner(onnx_file: Path, threads: int = 0, precision: str = 'float32') -> Runner:
-    """An OpenVINO CPU compiled model of ``onnx_file`` computing in ``precision`` (float32 or bfloat16)."""
+    """An OpenVINO CPU compiled model of ``onnx_file`` (ONNX or IR) in ``precision`` (float32 or bfloat16)."""
     import openvino as ov
 
     config: dict[str, object] = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bfloat16' else 'f32',
@@ -191,12 +239,14 @@ def openvino_runner(onnx_file: Path, threads: int = 0, precision: str = 'float32
 class ExportedEncoder(nn.Module):
     """Takes ``ForceModel.encoder``'s place: images [N, 3, S, S] -> features [N, F] float32, on the CPU."""
 
-    def __init__(self, runner: Runner, engine: str, precision: str, source: Path) -> None:
+    def __init__(self, runner: Runner, engine: str, precision: str, source: Path, threads: int = 0) -> None:
         super().__init__()
         self.runner = runner
         self.engine = engine
         self.precision = precision
         self.source = source
+        #: The engine's intra-op threads (0: its default).
+        self.threads = threads
 
     def __deepcopy__(self, memo: dict[int, object]) -> ExportedEncoder:
         """Itself: it holds no parameters, and an engine's session cannot be copied."""
@@ -211,7 +261,8 @@ class ExportedEncoder(nn.Module):
 def load_exported(onnx_file: Path, engine: str, precision: str, *, threads: int = 0) -> ExportedEncoder:
     """The exported encoder in ``onnx_file`` loaded by ``engine``, computing in ``precision``.
 
-    An int8 file (from :func:`quantize_int8`) runs its int8 kernels on either engine.
+    ``onnx_file`` may be an int8 model :func:`quantize_int8` made for that engine (an OpenVINO
+    IR ``.xml`` for openvino).
 
     Raises:
         ModelError: An unknown engine or a precision it does not offer, or a failed load.
@@ -224,7 +275,7 @@ def load_exported(onnx_file: Path, engine: str, precision: str, *, threads: int 
         runner = onnxruntime_runner(onnx_file, threads)
     else:
         runner = openvino_runner(onnx_file, threads, 'bfloat16' if precision == 'bfloat16' else 'float32')
-    return ExportedEncoder(runner, engine, precision, onnx_file)
+    return ExportedEncoder(runner, engine, precision, onnx_file, threads)
 
 
 def read_record(folder: Path, name: str) -> dict[str, object] | None:

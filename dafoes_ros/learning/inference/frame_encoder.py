@@ -113,7 +113,8 @@ class ThreadedEncoder:
     def __init__(self, encode: EncodeFn, device: torch.device | str = 'cpu',
                  name: str = 'frame-encoder', threads: int = 0) -> None:
         self.encode = encode
-        self._threads = threads
+        #: The worker's torch intra-op threads (0: torch's default).
+        self.threads = threads
         self.superseded = 0
         self._device = torch.device(device)
         self._lock = threading.Condition()
@@ -155,8 +156,8 @@ class ThreadedEncoder:
         self._thread.join()
 
     def _run(self) -> None:
-        if self._threads:  # torch's intra-op thread count is per calling thread (OpenMP)
-            torch.set_num_threads(self._threads)
+        if self.threads:  # torch's intra-op thread count is per calling thread (OpenMP)
+            torch.set_num_threads(self.threads)
         stream = torch.cuda.Stream(self._device) if self._device.type == 'cuda' else None
         while True:
             with self._lock:

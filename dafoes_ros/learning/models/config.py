@@ -29,6 +29,8 @@ T = TypeVar('T')
 RECURRENT_MODELS = frozenset({'rcnn', 'rvit'})
 #: torchvision ResNets the CNN encoders can use.
 RESNET_DEPTHS = (18, 34, 50)
+#: Names of the models whose frame encoder is a ViT.
+VIT_MODELS = frozenset({'vit', 'rvit'})
 #: Names of the models that take no image.
 STATE_ONLY_MODELS = frozenset({'fc'})
 
@@ -76,7 +78,7 @@ class ModelConfig:
                 f'model config: feature_dim {self.feature_dim} is smaller than state_dim {self.state_dim}; '
                 'recurrent models zero-pad the state to the feature size'
             )
-        if self.name in ('vit', 'rvit'):
+        if self.name in VIT_MODELS:
             if self.image_size % self.vit_patch_size:
                 raise ModelError(
                     f'model config: image_size {self.image_size} is not a multiple of vit_patch_size '
