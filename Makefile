@@ -21,7 +21,8 @@ demo: setup
 # The tests over DDS (marker ros_graph) run after the others, alone: they hold a 200 Hz servo loop.
 # DAFOES_REQUIRE_ROS=1: a test over DDS fails, instead of being skipped, without the ROS environment.
 test: setup typecheck-rclpy ros-env check-rclpy-live
-	$(PY) -m pytest -n 2 -m 'not ros_graph and not fe_slow' tests
+	$(PY) -m pytest -n 2 -m 'not ros_graph and not fe_slow and not own_process' tests
+	$(PY) -m pytest -m own_process tests
 	DAFOES_REQUIRE_ROS=1 $(PY) -m pytest -m ros_graph tests
 
 # The slow FE checks of the contact law (the committed table solved again, a finer mesh): minutes.

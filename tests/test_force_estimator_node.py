@@ -247,6 +247,7 @@ def test_the_encoder_backend_is_chosen_and_reported(checkpoint: Path, backend: s
         assert 'auto' in values['backend'] and 'onnxruntime float32' in values['backend']
 
 
+@pytest.mark.own_process  # an OpenVINO encoder on two threads: see tests/test_inference_int8.py
 def test_the_encoder_gets_its_own_thread_count(checkpoint: Path) -> None:
     for params, threads in (({'encoder_threads': 2}, 2), ({}, 1)):
         _, node, _ = rig(checkpoint, backend='openvino', encoder='thread', cpu_threads=1, **params)

@@ -1,8 +1,17 @@
-"""The int8 accuracy bound on a small benchmark: the shipped R-ViT on a simulated palpation."""
+"""The int8 accuracy bound on a small benchmark: the shipped R-ViT on a simulated palpation.
+
+These tests, and the one of ``encoder_threads`` in tests/test_force_estimator_node.py, run in a
+pytest process of their own (``own_process``, apart in ``make test``). In a shared xdist worker,
+after them, the worker was lost while it started a later test's subprocess ("node down: Not
+properly terminated", in 9 of 11 full runs; none in 2 runs of the suite before they existed, nor
+in one run without either). What they share is an OpenVINO encoder on two threads in the test
+process; the cause is not found yet. Run serially, the whole suite passes with them.
+"""
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +39,7 @@ from dafoes_ros.learning.models import load_checkpoint, model_from_checkpoint
 from dafoes_ros.sim.scene import scene_from_dict
 
 SHIPPED = Path(__file__).resolve().parents[1] / 'models' / 'rvit-mixed.pt'
+pytestmark = pytest.mark.own_process
 
 
 @pytest.fixture(scope='module')
@@ -99,3 +109,14 @@ def test_evaluate_qualifies_int8_on_every_engine_and_writes_the_card(palpation: 
         assert f"int8 on {q['engine']}" in card and f"{q['rmse_contact_int8_n']:.4f}" in card
     if any(q['passed'] for q in backend['int8']):  # auto then weighed the int8 encoders too
         assert 'int8' in backend['description']
+
+
+def test_a_failed_nncf_quantization_names_the_file_and_why(tmp_path: Path) -> None:
+    bogus = tmp_path / 'encoder.onnx'
+    bogus.write_bytes(b'not an onnx model')
+    frames = [np.zeros((3, 32, 32), np.float32)]
+    why = r'openvino int8 quantization of .*encoder\.onnx failed: .*NNCF exited with'
+    with pytest.raises(ModelError, match=why):
+        export.quantize_int8(bogus, frames, 'openvino')
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['encoder.onnx']  # nothing half-written is left
+    assert 'nncf' not in sys.modules  # it ran in a process of its own: torch here is not hooked

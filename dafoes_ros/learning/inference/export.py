@@ -7,7 +7,7 @@
 * :func:`quantize_int8`: post-training static quantization calibrated on preprocessed frames,
   per engine, cached beside the float32 export: onnxruntime's (QDQ, per-channel int8 weights),
   and for OpenVINO, NNCF's (OpenVINO's own quantizer; its transformer scheme for a ViT, which
-  keeps LayerNorm, softmax and GELU in floating point).
+  keeps LayerNorm, softmax and GELU in floating point), run in a process of its own.
 * :class:`ExportedEncoder`: an ``nn.Module`` in place of ``ForceModel.encoder`` that runs an
   onnxruntime session or an OpenVINO compiled model; the rest of the model stays torch.
 
@@ -19,6 +19,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 from collections.abc import Callable, Sequence
@@ -37,6 +39,8 @@ CACHE_ENV = 'DAFOES_ENCODER_CACHE'
 #: Engines an exported encoder runs on, and the precisions each offers.
 ENGINE_PRECISIONS = {'onnxruntime': ('float32', 'int8'), 'openvino': ('float32', 'bfloat16', 'int8')}
 Runner = Callable[[np.ndarray], np.ndarray]
+#: The longest an NNCF quantization may take (s).
+QUANTIZE_TIMEOUT_S = 600.0
 
 
 def cache_dir() -> Path:
@@ -179,18 +183,19 @@ def _onnxruntime_int8(onnx_file: Path, batch: np.ndarray, target: Path) -> None:
 
 
 def _openvino_int8(onnx_file: Path, batch: np.ndarray, target: Path, transformer: bool) -> None:
-    # NNCF's telemetry (through openvino-telemetry) sends usage events unless opted out: no network here
-    os.environ['OPENVINO_TELEMETRY_OPTOUT'] = '1'
-    import nncf
-    import openvino as ov
-
-    model = ov.Core().read_model(str(onnx_file))
-    options = {'model_type': nncf.ModelType.TRANSFORMER} if transformer else {}
-    quantized = nncf.quantize(model, nncf.Dataset([batch[i:i + 1] for i in range(len(batch))]),
-                              subset_size=len(batch), **options)
+    """NNCF in a process of its own (:mod:`~dafoes_ros.learning.inference.nncf_quantize`: it hooks torch)."""
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        saved = Path(tmp) / target.name
-        ov.save_model(quantized, str(saved), compress_to_fp16=False)
+        frames, saved = Path(tmp) / 'frames.npy', Path(tmp) / target.name
+        np.save(frames, batch)
+        command = [sys.executable, '-m', 'dafoes_ros.learning.inference.nncf_quantize', str(onnx_file),
+                   str(frames), str(saved), *(['--transformer'] if transformer else [])]
+        env = {**os.environ, 'OPENVINO_TELEMETRY_OPTOUT': '1'}
+        # stdin closed: nothing of the caller's (a terminal, a test runner's channel) is the child's to read
+        done = subprocess.run(command, stdin=subprocess.DEVNULL, capture_output=True, text=True, env=env,
+                              timeout=QUANTIZE_TIMEOUT_S, check=False)
+        if done.returncode != 0 or not saved.is_file():
+            tail = '\n'.join((done.stderr or done.stdout).strip().splitlines()[-5:])
+            raise ModelError(f'NNCF exited with {done.returncode}: {tail}')
         # OpenVINO reads the .bin of the .xml's name: the weights first, the .xml (the cache hit) last
         os.replace(saved.with_suffix('.bin'), target.with_suffix('.bin'))
         os.replace(saved, target)
