@@ -458,9 +458,11 @@ DEVICE_MAX_N = 3.0
 def test_the_force_feedback_reaches_the_touch_x_fresh_and_within_its_clamp(graph: Graph) -> None:
     # The rig graph with feedback on: every estimate goes back to the simulated Touch X, scaled up
     # so that the estimator's 1.5 N clamp acts (the bridge and the device clamp at 3 N only). The
-    # frames are encoded in a worker process of the estimator's (spawned from the node's process).
+    # frames are encoded in a worker process of the estimator's (spawned from the node's process), on
+    # two threads of its own while the state path keeps one.
     model = rcnn_checkpoint(graph.workdir)
-    estimator = {'feedback_enabled': True, 'feedback': {'scale': 2.0}, 'encoder': 'process'}
+    estimator = {'feedback_enabled': True, 'feedback': {'scale': 2.0}, 'encoder': 'process',
+                 'encoder_threads': 2}
     overlay = sim_overlay(graph.workdir, model, camera={'camera': SMALL_CAMERA}, touch_x_sim=SIM_HAPTIC,
                           force_estimator=estimator)  # fmt: skip
     probe_out = graph.workdir / 'probe.json'
@@ -484,6 +486,7 @@ def test_the_force_feedback_reaches_the_touch_x_fresh_and_within_its_clamp(graph
     print('rendered:', {k: v for k, v in values.items() if k.endswith('_N')})
     assert estimated['encoder'] == 'process' and estimated['encoder_state'] == 'running', estimated
     assert int(estimated['encoder_exits']) == 0 and int(estimated['encoder_pid']) > 0
+    assert estimated['encoder_threads'] == '2'
     assert int(values['feedback_unmatched']) == 0  # every FEEDBACK names a STATE the device sent
     assert int(values['feedback_age_samples']) >= FEEDBACK_COUNT
     assert float(values['feedback_age_p50_ms']) < FEEDBACK_AGE_P50_MS, ages

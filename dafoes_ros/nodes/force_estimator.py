@@ -291,7 +291,7 @@ class ForceEstimator(Node):
             )
         if cfg.cpu_threads:
             torch.set_num_threads(cfg.cpu_threads)
-        encoder_threads = cfg.encoder_threads or cfg.cpu_threads
+        self.encoder_threads = encoder_threads = cfg.encoder_threads or cfg.cpu_threads
         try:
             self.estimator = LiveForceEstimator.from_file(cfg.checkpoint, device=self.device,
                                                           precision=cfg.precision,
@@ -580,6 +580,7 @@ class ForceEstimator(Node):
             values['ood_image_distance'] = f'{self.estimator.frame_distance:.3f}'
         values['ood_outside'] = tally.outside
         values['encoder'] = self.config.encoder
+        values['encoder_threads'] = self.encoder_threads
         if isinstance(self.encoder, ProcessEncoder):
             values.update(self.encoder.report())
         values['precision'] = self.estimator.precision.describe()

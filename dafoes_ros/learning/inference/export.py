@@ -11,7 +11,8 @@
 * :class:`ExportedEncoder`: an ``nn.Module`` in place of ``ForceModel.encoder`` that runs an
   onnxruntime session or an OpenVINO compiled model; the rest of the model stays torch.
 
-onnxruntime, OpenVINO and NNCF are imported only when used (the command line stays free of them).
+onnxruntime and OpenVINO are imported only when used (the command line stays free of them); NNCF
+only ever in its own process.
 """
 
 from __future__ import annotations
@@ -189,9 +190,8 @@ def _openvino_int8(onnx_file: Path, batch: np.ndarray, target: Path, transformer
         np.save(frames, batch)
         command = [sys.executable, '-m', 'dafoes_ros.learning.inference.nncf_quantize', str(onnx_file),
                    str(frames), str(saved), *(['--transformer'] if transformer else [])]
-        env = {**os.environ, 'OPENVINO_TELEMETRY_OPTOUT': '1'}
         # stdin closed: nothing of the caller's (a terminal, a test runner's channel) is the child's to read
-        done = subprocess.run(command, stdin=subprocess.DEVNULL, capture_output=True, text=True, env=env,
+        done = subprocess.run(command, stdin=subprocess.DEVNULL, capture_output=True, text=True,
                               timeout=QUANTIZE_TIMEOUT_S, check=False)
         if done.returncode != 0 or not saved.is_file():
             tail = '\n'.join((done.stderr or done.stdout).strip().splitlines()[-5:])
