@@ -29,7 +29,7 @@ is reported apart from the graph.
 
 Needs ``make ros-env``. ``python benchmarks/bench_ros_graph.py [--duration 300]
 [--baseline-duration 60] [--layouts before separate composed] [--hogs] [--checkpoint
-models/rvit-mixed.pt] [--json out.json]``
+models/rvit-mixed.pt | --paper-size rvit] [--json out.json]``
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / 'tests')]
+sys.path[:0] = [str(ROOT), str(ROOT / 'tests'), str(ROOT / 'benchmarks')]
 
 from dafoes_ros.core.kinematics import elfin3_model  # noqa: E402
 from dafoes_ros.devices.touch_x.motion import demo_motion  # noqa: E402
@@ -243,11 +243,14 @@ def run_layout(
     *,
     images: bool = True,
     hogs: bool = False,
+    estimator: dict[str, object] | None = None,
 ) -> dict[str, Any]:
-    """Run the whole graph in ``layout`` for ``seconds``, recording into ``bags``; its figures."""
+    """Run the whole graph in ``layout`` for ``seconds``, recording into ``bags``; its figures.
+    ``estimator``: parameters of ``force_estimator`` over the overlay's."""
     work.mkdir(parents=True)
     before = {'touch_x_bridge': {'poll_rate_hz': 1000.0, 'publish_all': True}} if layout == 'before' else {}
-    into: dict[str, dict[str, object]] = {'recorder': {'output_dir': str(bags / layout)}}
+    into: dict[str, dict[str, object]] = {'recorder': {'output_dir': str(bags / layout)},
+                                          'force_estimator': dict(estimator or {})}
     if not images:  # the recorder's default topics but the raw frames (28 MB/s)
         kept = [(t, m) for t, m in zip(RECORDER_TOPICS, RECORDER_TYPES, strict=True) if t != IMAGE_TOPIC]
         into['recorder'] |= {'topics': [t for t, _ in kept], 'types': [m for _, m in kept]}
@@ -326,6 +329,7 @@ def run_layout(
             v for k, v in graph_cpu.items() if k not in ('recorder', 'force_estimator', 'camera')
         ),
         'realtime': 'SCHED_FIFO' in logs,
+        'estimator': data['diagnostic_values'].get('force_estimator', {}),
     }
 
 
@@ -368,6 +372,13 @@ def report(result: dict[str, Any], reference: dict[str, float]) -> None:
         )
         holds = ', '.join(f'{k[5:]} {v}' for k, v in sorted(r['holds'].items()))
         print(f'  cycles the loop held the arm (by cause, whole run, start-up included): {holds or "none"}')
+    est = r['estimator']
+    if est:
+        shown = ('backend', 'encoder_threads', 'estimates', 'states_dropped', 'encode_ms_mean',
+                 'encode_ms_p99', 'frame_to_estimate_ms_mean', 'frame_to_estimate_ms_p99',
+                 'state_callback_ms_p99')
+        figures = ', '.join(f'{k} {est[k]}' for k in shown if k in est)
+        print(f'  force_estimator, its last 1 s report: {figures}')
     base = reference['tracking_median_mm']
     ratio = f'the in-process loop: {base:.3f} mm'
     if base > 0:
@@ -411,6 +422,12 @@ def main() -> int:
     parser.add_argument(
         '--checkpoint', type=Path, help="the estimator's model (default: a small random FC written here)"
     )
+    parser.add_argument(
+        '--paper-size',
+        choices=['rvit', 'rcnn'],
+        help='instead, this model at its paper size (random weights: speed only) on OpenVINO int8 with '
+        'two encoder threads, the settings that meet the live targets (docs/live_estimator.md)',
+    )
     args = parser.parse_args()
     reason = missing_environment()
     if reason is not None:
@@ -427,6 +444,18 @@ def main() -> int:
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_ros_graph_') as tmp:
         checkpoint = args.checkpoint or write_checkpoint(Path(tmp), 'fc')
+        estimator: dict[str, object] = {}
+        if args.paper_size:
+            from bench_live_estimator import speed_only_int8
+            from bench_live_estimator import write_checkpoint as paper_checkpoint
+
+            from dafoes_ros.learning.inference import export
+
+            os.environ[export.CACHE_ENV] = str(Path(tmp) / 'encoders')  # the nodes inherit it
+            checkpoint = paper_checkpoint(Path(tmp), args.paper_size)
+            speed_only_int8(checkpoint)
+            estimator = {'backend': 'openvino', 'int8': True, 'encoder_threads': 2}
+            print(f'estimator: {args.paper_size} at its paper size, random weights, {estimator}')
         for layout in args.layouts:
             seconds = args.duration if layout == 'composed' else args.baseline_duration
             bags = args.bag_dir or Path(tmp) / 'bags'
@@ -439,6 +468,7 @@ def main() -> int:
                     bags,
                     images=not args.no_images,
                     hogs=args.hogs,
+                    estimator=estimator,
                 )
             )
             shutil.rmtree(bags / layout, ignore_errors=True)  # 28 MB/s of camera frames

@@ -13,12 +13,14 @@ from dafoes_ros.learning.data.label_frame import express_labels
 from dafoes_ros.learning.evaluation import ClipPredictions
 from dafoes_ros.learning.evaluation.baselines import baselines, state_only_baselines
 from dafoes_ros.learning.evaluation.contact import (
+    CONTACT_MARGIN,
     CONTACT_N,
     action_peaks,
     actions,
     contact_metrics,
     in_contact,
     out_of_contact_noise,
+    out_of_contact_samples,
 )
 
 
@@ -133,10 +135,29 @@ def test_a_label_changes_frame_with_the_tool_orientation() -> None:
 
 def test_out_of_contact_noise_is_the_percentile_of_the_estimate_where_the_label_is_out() -> None:
     pred, target = _clip()
-    noise = out_of_contact_noise(pred, target, percentile=100.0)
+    noise = out_of_contact_noise([(pred, target)], percentile=100.0, margin=0)
     assert noise['samples'] == 4  # rows 0, 1, 5, 6 are at or below CONTACT_N
     assert noise['abs_force_N'] == pytest.approx(0.4)  # the false touch, the largest out of contact
-    median = out_of_contact_noise(pred, target, percentile=50.0)['abs_force_N']
+    median = out_of_contact_noise([(pred, target)], percentile=50.0, margin=0)['abs_force_N']
     assert median == pytest.approx(0.2)  # of 0.1, 0.2, 0.2, 0.4
     pressed = np.full((3, 3), 1.0)
-    assert out_of_contact_noise(pressed, pressed) == {'percentile': 99.0, 'abs_force_N': None, 'samples': 0}
+    assert out_of_contact_noise([(pressed, pressed)]) == {
+        'percentile': 99.0, 'abs_force_N': None, 'samples': 0, 'margin_samples': CONTACT_MARGIN}
+
+
+def test_out_of_contact_noise_leaves_out_the_edges_of_each_contact_clip_by_clip() -> None:
+    pred, target = _clip()  # contacts at rows 2-4 and 7-9
+    assert out_of_contact_samples(target, 1).tolist() == [True] + [False] * 9
+    assert out_of_contact_samples(target, 0).tolist() == [True, True, False, False, False, True, True,
+                                                          False, False, False]
+    quiet = np.zeros((10, 3))
+    assert out_of_contact_samples(quiet, 3).all()  # no contact: every sample is out
+    lagging = pred.copy()
+    lagging[5, 2] = 0.9  # the first press's force, one sample late
+    noise = out_of_contact_noise([(lagging, target)], percentile=100.0, margin=1)
+    assert noise['samples'] == 1 and noise['abs_force_N'] == pytest.approx(0.4)
+    unmasked = out_of_contact_noise([(lagging, target)], percentile=100.0, margin=0)
+    assert unmasked['abs_force_N'] == pytest.approx(0.9)
+    # clips are masked one by one: a contact at the end of one clip does not reach into the next
+    two = out_of_contact_noise([(pred, target), (quiet, quiet)], percentile=100.0, margin=1)
+    assert two['samples'] == 11

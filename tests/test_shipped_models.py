@@ -20,11 +20,13 @@ SHIPPED = sorted(MODELS_DIR.glob('*.pt'))
 #: Three new sessions of the default scene (depth-targeted operator, 10 s, the benchmark's 160 x 120),
 #: at seeds no benchmark clip used: one clip is too few to judge a model close to its training mean.
 SESSION_SEEDS = (21, 22, 23)
+#: The rig models' error on those sessions is at most this fraction of their training mean's.
+RIG_FRACTION = 0.8
 
 
 
 def test_models_are_shipped_small_with_a_card_that_names_their_hash() -> None:
-    assert {p.stem for p in SHIPPED} >= {'fc-mixed', 'vit-mixed', 'rvit-mixed'}
+    assert {p.stem for p in SHIPPED} >= {'fc-mixed', 'vit-mixed', 'rvit-mixed', 'fc-rig', 'rvit-rig'}
     for model in SHIPPED:
         assert model.stat().st_size < 2_000_000, f'{model.name}: more than a few MB'
         card = model.with_suffix('.md')
@@ -67,6 +69,10 @@ def test_a_shipped_model_estimates_live_on_the_simulated_rig(model: Path, bags: 
     mean_rmse = float(np.sqrt(np.mean(np.concatenate(mean_errors) ** 2)))
     # A broken pipeline (slots out of order, normalization lost) errs by several times this.
     assert rmse < 2.0 * mean_rmse, f"{model.name}: {rmse:.3f} N against its training mean's {mean_rmse:.3f} N"
+    print(f'{model.name}: {rmse:.3f} N, its training mean {mean_rmse:.3f} N')
+    if model.stem.endswith('-rig'):
+        # Trained on the default scene for the haptic path: well below the training mean (the card).
+        assert rmse < RIG_FRACTION * mean_rmse, f'{model.name}: {rmse:.3f} N, training mean {mean_rmse:.3f} N'
     if ckpt['model_config']['name'] not in STATE_ONLY_MODELS:
         # The image models see the surface the state cannot: they beat their training mean (the cards
         # say by how much). The state-only FC does not, on this rig (its card, Known limits).

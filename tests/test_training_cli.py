@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import shutil
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,7 @@ import yaml
 
 from dafoes_ros.cli.main import main
 from dafoes_ros.learning.data.synthetic import SyntheticCamera, write_dafoes_scene, write_dvrk_clip
+from dafoes_ros.learning.evaluation.contact import CONTACT_MARGIN, NOISE_KEY
 from dafoes_ros.learning.inference.ood import IMAGE_LIMIT
 from dafoes_ros.learning.models import FORMAT_VERSION, load_checkpoint
 from dafoes_ros.learning.training.logs import TrainingLog
@@ -77,6 +79,17 @@ def test_train_then_evaluate(experiment: Path, tmp_path: Path, capsys: pytest.Ca
         assert ood['samples'] > 0 and ood['feature_distance_mean'] < IMAGE_LIMIT and not ood['far_outside']
         assert 'in_contact_rmse_N' in source and set(summary['baselines'][next(iter(summary['datasets']))]) \
             == {'zero', 'training_mean'}
+
+    # --store-dead-band writes the summary's out-of-contact noise into the checkpoint, nothing else
+    stored = shutil.copy(out / 'best.pt', tmp_path / 'stored.pt')
+    noise_run = ['evaluate', str(stored), '--config', str(experiment), '--out', str(tmp_path / 'noise'),
+                 '--split', 'all', '--passes', '1', '--rate-passes', '0', '--no-plots', '--store-dead-band']
+    assert main(noise_run) == 0
+    noise = json.loads((tmp_path / 'noise' / 'summary.json').read_text())['out_of_contact_noise']
+    assert noise['margin_samples'] == CONTACT_MARGIN
+    after = load_checkpoint(stored)
+    assert {k: after[NOISE_KEY][k] for k in noise} == noise and after[NOISE_KEY]['measured_on']
+    assert all(torch.equal(v, best['model_state'][k]) for k, v in after['model_state'].items())
 
 
 def test_dry_run_prints_parameter_counts(experiment: Path, capsys: pytest.CaptureFixture[str]) -> None:

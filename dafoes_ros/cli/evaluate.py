@@ -8,10 +8,11 @@ baselines: no force, the training mean force, and the benchmark's state-only bas
 ``benchmark.yaml`` has them (:mod:`dafoes_ros.learning.evaluation.baselines`); per dataset how
 far its samples lie outside the training data, warned when far (:mod:`dafoes_ros.learning.inference.ood`;
 the predictions are clamped as the live estimator clamps them, ``clamp``); the out-of-contact
-noise, the 99th percentile of |F_pred| where the label is out of contact, and the haptic
-feedback's dead band it sets at the default scale (``out_of_contact_noise``; ``--store-dead-band``
-also writes the figure into the checkpoint, where ``force_estimator`` takes its dead band from);
-the inference rate), ``predictions.csv`` and one force-evolution PNG per clip.
+noise, the 99th percentile of |F_pred| where the label is out of contact (0.1 s from any
+contact), and the haptic feedback's dead band it sets at the default scale
+(``out_of_contact_noise``; ``--store-dead-band`` also writes the figure into the checkpoint,
+where ``force_estimator`` takes its dead band from); the inference rate), ``predictions.csv``
+and one force-evolution PNG per clip.
 
 The clips are split as in training (the config's data section, ``--held-out`` replacing its
 held-out clips); ``--split`` picks which part is evaluated, ``all`` for every clip (e.g. a
@@ -101,8 +102,7 @@ def _noise_entry(clips: list[ClipPredictions]) -> dict[str, Any]:
     from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig, dead_band_from_noise
     from dafoes_ros.learning.evaluation.contact import out_of_contact_noise
 
-    pred = np.concatenate([c.mean_prediction for c in clips])
-    noise = out_of_contact_noise(pred, np.concatenate([c.target for c in clips]))
+    noise = out_of_contact_noise([(c.mean_prediction, c.target) for c in clips])
     scale = HapticFeedbackConfig.scale
     band = None if noise['abs_force_N'] is None else dead_band_from_noise(noise['abs_force_N'], scale)
     return {**noise, 'feedback_scale': scale, 'feedback_dead_band_n': band}

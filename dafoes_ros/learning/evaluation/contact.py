@@ -16,8 +16,12 @@ Definitions (forces [N, 3] in newtons, rows in time order within one clip; |F| t
 - **false-force rate**: the fraction of out-of-contact samples where the prediction has
   ``|F_pred| > CONTACT_N``: the estimate a haptic device would render as a touch that is not;
 - **out-of-contact noise** (:func:`out_of_contact_noise`): the :data:`NOISE_PERCENTILE`-th
-  percentile of ``|F_pred|`` over the out-of-contact samples, the estimator's own figure for the
-  haptic feedback's dead band (``dead_band_n`` = the feedback's ``scale`` times it).
+  percentile of ``|F_pred|`` over the out-of-contact samples at least :data:`CONTACT_MARGIN`
+  samples away from any in-contact one, the estimator's own figure for the haptic feedback's
+  dead band (``dead_band_n`` = the feedback's ``scale`` times it). The margin leaves out the
+  edges of each contact, where an estimate that lags or leads the label is the contact's own
+  force a little late or early, not noise at rest (the haptic benchmark judges those edges on
+  their own: :mod:`dafoes_ros.sim.haptic_loop`);
 
 Every figure is a ratio of sums over samples, so it is computed from per-clip sums. The 95 %
 intervals are percentile bootstrap intervals over clips (:func:`bootstrap`): the clips are
@@ -32,6 +36,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 
 from dafoes_ros.learning.constants import CONTACT_N
 from dafoes_ros.learning.evaluation.metrics import AXES
@@ -47,6 +52,10 @@ _COLUMNS = 15
 NOISE_PERCENTILE = 99.0
 #: Checkpoint key of the figure (an optional extra: no format change).
 NOISE_KEY = 'out_of_contact_noise'
+#: Samples either side of a contact left out of the out-of-contact noise: 0.1 s at the rig
+#: camera's 30 Hz, the tail after a contact that the haptic benchmark counts with the contact
+#: (``dafoes_ros.sim.haptic_loop.TAIL_S``).
+CONTACT_MARGIN = 3
 
 
 def in_contact(force: np.ndarray) -> np.ndarray:
@@ -54,14 +63,26 @@ def in_contact(force: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.asarray(force, dtype=np.float64), axis=-1) > CONTACT_N
 
 
-def out_of_contact_noise(pred: np.ndarray, target: np.ndarray,
-                         percentile: float = NOISE_PERCENTILE) -> dict[str, Any]:
-    """``{'percentile', 'abs_force_N', 'samples'}``: the percentile of |pred| where |target| is out of
-    contact (``abs_force_N`` None without such samples)."""
-    out = ~in_contact(target)
-    magnitude = np.linalg.norm(np.asarray(pred, dtype=np.float64).reshape(-1, 3)[out.reshape(-1)], axis=1)
+def out_of_contact_samples(target: np.ndarray, margin: int = CONTACT_MARGIN) -> np.ndarray:
+    """Mask of the samples of one clip out of contact and more than ``margin`` samples from any
+    in-contact one."""
+    contact = in_contact(target)
+    if margin <= 0:
+        return ~contact
+    return ~binary_dilation(contact, iterations=margin)
+
+
+def out_of_contact_noise(clips: Sequence[tuple[np.ndarray, np.ndarray]], percentile: float = NOISE_PERCENTILE,
+                         margin: int = CONTACT_MARGIN) -> dict[str, Any]:
+    """``{'percentile', 'abs_force_N', 'samples', 'margin_samples'}``: the percentile of |pred| over
+    the samples of ``clips`` ``[(pred, target)]`` out of contact by :func:`out_of_contact_samples`
+    (``abs_force_N`` None without such samples)."""
+    out = [np.asarray(p, dtype=np.float64).reshape(-1, 3)[out_of_contact_samples(t, margin)]
+           for p, t in clips]
+    magnitude = np.linalg.norm(np.concatenate(out), axis=1) if out else np.zeros(0)
     figure = float(np.percentile(magnitude, percentile)) if len(magnitude) else None
-    return {'percentile': percentile, 'abs_force_N': figure, 'samples': len(magnitude)}
+    return {'percentile': percentile, 'abs_force_N': figure, 'samples': len(magnitude),
+            'margin_samples': margin}
 
 
 def actions(target: np.ndarray) -> list[tuple[int, int]]:
