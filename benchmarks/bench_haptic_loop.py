@@ -15,12 +15,13 @@ and delay, over the clips:
 - out of contact: the largest rendered force, and the longest run above 0.1 N (target: 50 ms);
 - contacts felt before their onset, estimates zeroed as outside the training data;
 - the ceiling: the reduction a faithful estimate could give at the loop's static equilibrium,
-  with the model's dead band, the grip and ``feedback.scale`` (:mod:`dafoes_ros.sim.feedback_ceiling`).
+  with the model's dead band, the grip and ``feedback.scale`` (:mod:`dafoes_ros.sim.feedback_ceiling`;
+  none for the stand-in, whose estimate is not the contact force).
 
 ``spring`` as a checkpoint is the depth-spring stand-in (3 N/mm,
 :func:`~dafoes_ros.sim.haptic_loop.depth_spring_checkpoint`).
 
-    python benchmarks/bench_haptic_loop.py [--checkpoints models/rvit-mixed.pt models/fc-mixed.pt]
+    python benchmarks/bench_haptic_loop.py [--checkpoints models/rvit-rig.pt models/fc-rig.pt]
         [--clips 3] [--seconds 12] [--delays-ms 0 50 100] [--scale 0.3] [--no-passivity]
 """
 
@@ -80,7 +81,7 @@ def _ceiling(curves: list[Curve], hand: HandConfig, scale: float, band: float) -
 
 
 def _row(grip: str, delay: float, runs: list[tuple[LoopMetrics, LoopMetrics, int, float]],
-         ceiling: float) -> str:
+         ceiling: float | None) -> str:
     base = np.array([b.peak_contact_n for b, _, _, _ in runs])
     with_fb = np.array([m.peak_contact_n for _, m, _, _ in runs])
     stable = sum(m.stable_contacts for _, m, _, _ in runs)
@@ -91,7 +92,8 @@ def _row(grip: str, delay: float, runs: list[tuple[LoopMetrics, LoopMetrics, int
     fast = max(m.max_fast_reversals for _, m, _, _ in runs)
     reduction = 100 * (1 - with_fb.sum() / base.sum())
     return (f'| {grip} | {delay:.0f} | {stable}/{contacts} | {fast} | {base.mean():.2f} | '
-            f'{with_fb.mean():.2f} | {reduction:.0f} % | {ceiling:.0f} % | {outside_n:.3f} | '
+            f'{with_fb.mean():.2f} | {reduction:.0f} % | {"-" if ceiling is None else f"{ceiling:.0f} %"} | '
+            f'{outside_n:.3f} | '
             f'{1e3 * longest:.0f} | {early} | '
             f'{sum(r[2] for r in runs)} | {sum(r[3] for r in runs):.0f} |')  # fmt: skip
 
@@ -151,7 +153,9 @@ def main() -> None:
                         assert clip.feedback is not None
                         zeroed = clip.feedback.feedback_counts.get('outside', 0)
                         runs.append((base[index], clip_metrics(clip), zeroed, time.perf_counter() - start))
-                    print(_row(grip, delay, runs, _ceiling(curves, hand, scale, band)), flush=True)
+                    # the stand-in's estimate is its own spring, not the contact force: no ceiling
+                    ceiling = None if checkpoint == 'spring' else _ceiling(curves, hand, scale, band)
+                    print(_row(grip, delay, runs, ceiling), flush=True)
 
 
 if __name__ == '__main__':

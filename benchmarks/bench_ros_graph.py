@@ -29,7 +29,7 @@ is reported apart from the graph.
 
 Needs ``make ros-env``. ``python benchmarks/bench_ros_graph.py [--duration 300]
 [--baseline-duration 60] [--layouts before separate composed] [--hogs] [--checkpoint
-models/rvit-mixed.pt | --paper-size rvit] [--json out.json]``
+models/rvit-mixed.pt | --paper-size rvit [--encoder process] [--encoder-threads 1]] [--json out.json]``
 """
 
 from __future__ import annotations
@@ -280,11 +280,16 @@ def run_layout(
         cpu0, t0 = {p.name: cpu_seconds(p) for p in measured}, time.monotonic()
         loop0 = live.status('teleop')
         latency = MachineLatency(work / 'cyclictest.json', seconds)
-        time.sleep(seconds)
+        reports, end = [], time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:  # the estimator's 1 s reports, one every 5 s
+            time.sleep(min(left, 5.0))
+            reports.append(live.status('force_estimator'))
         cpu = {p.name: (cpu_seconds(p) - cpu0[p.name]) / (time.monotonic() - t0) for p in measured}
         window = window_figures(loop0, live.status('teleop'))
         machine = latency.result()
         died = graph.dead()
+        ended = [p for p in graph.processes if p.popen.poll() is not None]
+        last_words = {p.name: p.text().splitlines()[-15:] for p in ended}
         for p in [*peers, camera]:
             graph.stop(p)
         time.sleep(0.5)
@@ -310,6 +315,7 @@ def run_layout(
         'layout': layout,
         'seconds': seconds,
         'died': died,
+        'last_words': last_words,
         'rates': rates,
         'faults': {
             'servo_timeouts': int(controller.get('servo_timeouts', -1)),
@@ -329,14 +335,41 @@ def run_layout(
             v for k, v in graph_cpu.items() if k not in ('recorder', 'force_estimator', 'camera')
         ),
         'realtime': 'SCHED_FIFO' in logs,
-        'estimator': data['diagnostic_values'].get('force_estimator', {}),
+        'estimator': estimator_figures(reports),
     }
+
+
+#: The estimator's timings (``/diagnostics``, ms) the report shows.
+ESTIMATOR_TIMINGS = ('encode_ms', 'frame_to_estimate_ms', 'state_callback_ms')
+
+
+def estimator_figures(reports: list[dict[str, str]]) -> dict[str, Any]:
+    """Over the estimator's sampled 1 s reports: the median of each timing's mean, the largest p99
+    and max, and its settings."""
+    out: dict[str, Any] = {'reports': len(reports)}
+    for name in ESTIMATOR_TIMINGS:
+        means = [float(r[f'{name}_mean']) for r in reports if f'{name}_mean' in r]
+        if means:
+            out[f'{name}_median_of_means'] = float(np.median(means))
+            out[f'{name}_worst_p99'] = max(float(r[f'{name}_p99']) for r in reports if f'{name}_p99' in r)
+            out[f'{name}_worst_max'] = max(float(r[f'{name}_max']) for r in reports if f'{name}_max' in r)
+    for key in ('backend', 'encoder', 'encoder_threads'):
+        values = {r[key].split(';')[0] for r in reports if key in r}
+        if values:
+            out[key] = ', '.join(sorted(values))
+    counted = [r for r in reports if 'estimates' in r]
+    for key in ('estimates', 'states_dropped'):  # counters since the start: their growth in the window
+        if len(counted) > 1:
+            out[key] = int(counted[-1].get(key, 0)) - int(counted[0].get(key, 0))
+    return out
 
 
 def report(result: dict[str, Any], reference: dict[str, float]) -> None:
     """Print one layout's figures."""
     r = result
     print(f'\n== {r["layout"]} ({r["seconds"]:.0f} s){" died: " + str(r["died"]) if r["died"] else ""}')
+    for name, lines in r['last_words'].items():
+        print(f'  {name} ended on its own; its last lines:\n' + '\n'.join(f'    {line}' for line in lines))
     for topic, f in r['rates'].items():
         if 'rate_hz' in f:
             print(
@@ -373,12 +406,19 @@ def report(result: dict[str, Any], reference: dict[str, float]) -> None:
         holds = ', '.join(f'{k[5:]} {v}' for k, v in sorted(r['holds'].items()))
         print(f'  cycles the loop held the arm (by cause, whole run, start-up included): {holds or "none"}')
     est = r['estimator']
-    if est:
-        shown = ('backend', 'encoder_threads', 'estimates', 'states_dropped', 'encode_ms_mean',
-                 'encode_ms_p99', 'frame_to_estimate_ms_mean', 'frame_to_estimate_ms_p99',
-                 'state_callback_ms_p99')
-        figures = ', '.join(f'{k} {est[k]}' for k in shown if k in est)
-        print(f'  force_estimator, its last 1 s report: {figures}')
+    timings = '; '.join(
+        f'{name} mean {est[f"{name}_median_of_means"]:.2f}, p99 {est[f"{name}_worst_p99"]:.2f}, '
+        f'max {est[f"{name}_worst_max"]:.2f}'
+        for name in ESTIMATOR_TIMINGS
+        if f'{name}_median_of_means' in est
+    )
+    print(
+        f'  force_estimator ({est.get("backend", "?")}; encoder {est.get("encoder", "?")}, '
+        f'{est.get("encoder_threads", "?")} threads), '
+        f'over {est["reports"]} of its 1 s reports (median of the means, the worst p99 and max, ms): '
+        f'{timings or "no timings"}; estimates {est.get("estimates", "?")}, '
+        f'states dropped {est.get("states_dropped", "?")} (between the first and the last report)'
+    )
     base = reference['tracking_median_mm']
     ratio = f'the in-process loop: {base:.3f} mm'
     if base > 0:
@@ -425,9 +465,12 @@ def main() -> int:
     parser.add_argument(
         '--paper-size',
         choices=['rvit', 'rcnn'],
-        help='instead, this model at its paper size (random weights: speed only) on OpenVINO int8 with '
-        'two encoder threads, the settings that meet the live targets (docs/live_estimator.md)',
+        help='instead, this model at its paper size (random weights: speed only) on OpenVINO int8, '
+        'the settings that meet the live targets alone (docs/live_estimator.md)',
     )
+    parser.add_argument('--encoder', choices=['thread', 'process'], default='thread',
+                        help='with --paper-size')
+    parser.add_argument('--encoder-threads', type=int, default=2, help='with --paper-size')
     args = parser.parse_args()
     reason = missing_environment()
     if reason is not None:
@@ -443,7 +486,8 @@ def main() -> int:
     )
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_ros_graph_') as tmp:
-        checkpoint = args.checkpoint or write_checkpoint(Path(tmp), 'fc')
+        # the nodes run in folders of their own: a relative path would not reach them
+        checkpoint = args.checkpoint.resolve() if args.checkpoint else write_checkpoint(Path(tmp), 'fc')
         estimator: dict[str, object] = {}
         if args.paper_size:
             from bench_live_estimator import speed_only_int8
@@ -454,7 +498,8 @@ def main() -> int:
             os.environ[export.CACHE_ENV] = str(Path(tmp) / 'encoders')  # the nodes inherit it
             checkpoint = paper_checkpoint(Path(tmp), args.paper_size)
             speed_only_int8(checkpoint)
-            estimator = {'backend': 'openvino', 'int8': True, 'encoder_threads': 2}
+            estimator = {'backend': 'openvino', 'int8': True, 'encoder': args.encoder,
+                         'encoder_threads': args.encoder_threads}
             print(f'estimator: {args.paper_size} at its paper size, random weights, {estimator}')
         for layout in args.layouts:
             seconds = args.duration if layout == 'composed' else args.baseline_duration

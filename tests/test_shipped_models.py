@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from dafoes_ros.cli import sim as sim_cli
+from dafoes_ros.learning.evaluation.contact import CONTACT_MARGIN, NOISE_KEY
 from dafoes_ros.learning.models import load_checkpoint
 from dafoes_ros.learning.models.config import STATE_ONLY_MODELS
+from dafoes_ros.learning.training.experiment import load_experiment
 from dafoes_ros.replay import ReplayConfig, replay_bag
 from dafoes_ros.sim.scene import scene_from_dict
 
@@ -77,3 +79,14 @@ def test_a_shipped_model_estimates_live_on_the_simulated_rig(model: Path, bags: 
         # The image models see the surface the state cannot: they beat their training mean (the cards
         # say by how much). The state-only FC does not, on this rig (its card, Known limits).
         assert rmse < mean_rmse, f'{model.name}: {rmse:.3f} N, its training mean {mean_rmse:.3f} N'
+
+
+@pytest.mark.parametrize('name', ['fc-rig', 'rvit-rig'])
+def test_a_rig_model_was_trained_with_the_config_its_card_names(name: str) -> None:
+    config = Path(__file__).parents[1] / 'config' / 'models' / f'{name}.yaml'
+    assert f'config/models/{name}.yaml' in (MODELS_DIR / f'{name}.md').read_text(encoding='utf-8')
+    experiment = load_experiment(config, {})
+    ckpt = load_checkpoint(MODELS_DIR / f'{name}.pt')
+    assert type(experiment.model).from_dict(ckpt['model_config']) == experiment.model
+    assert type(experiment.train).from_dict(ckpt['train_config']) == experiment.train
+    assert ckpt[NOISE_KEY]['margin_samples'] == CONTACT_MARGIN  # its dead band by today's definition
