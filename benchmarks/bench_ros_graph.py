@@ -340,7 +340,7 @@ def run_layout(
 
 
 #: The estimator's timings (``/diagnostics``, ms) the report shows.
-ESTIMATOR_TIMINGS = ('encode_ms', 'frame_to_estimate_ms', 'state_callback_ms')
+ESTIMATOR_TIMINGS = ('encode_ms', 'frame_to_estimate_ms', 'state_callback_ms', 'window_spacing_ms')
 
 
 def estimator_figures(reports: list[dict[str, str]]) -> dict[str, Any]:

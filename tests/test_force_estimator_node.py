@@ -336,6 +336,8 @@ def test_a_modelled_encoder_latency_delays_the_frames_not_the_estimates(checkpoi
     assert min(latency) >= 25.0 and max(latency) <= 30.0 + 1e-6  # encoder + the next 5 ms state
     assert min(node.timings.samples['frame_age_ms']) >= 25.0  # the frame used is that old at least
     assert node.encoder.superseded == 0  # faster than the 33 ms camera period: no frame waits
+    spacing = node.timings.samples['window_spacing_ms']
+    assert spacing and max(spacing) == pytest.approx(1000 / 30, abs=0.5)  # every frame, 30 Hz apart
 
 
 def test_thread_encoder_keeps_every_state_estimated_while_frames_take_longer(
@@ -354,6 +356,7 @@ def test_thread_encoder_keeps_every_state_estimated_while_frames_take_longer(
     node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), 'encoder': 'thread',
                                                      'precision': 'float32', 'backend': 'torch',
                                                      'frame_timeout_s': 0.5})
+    node.timings.history = {}  # every sample, across the diagnostics reports
     try:
         host.run_for(1.5)
     finally:
@@ -363,6 +366,8 @@ def test_thread_encoder_keeps_every_state_estimated_while_frames_take_longer(
     assert estimates and estimates == states[states.index(estimates[0]):]  # no state waits or is skipped
     assert node.encoder.superseded > 0  # the newest frame won
     assert node.counts['frames_accepted'] > node.encoder.superseded
+    # the window's frames are further apart than the camera's: what a recurrent model then sees
+    assert max(node.timings.history['window_spacing_ms']) >= 2 * 1000 / 30 - 1
 
 
 def test_estimates_outside_the_training_data_are_flagged_and_clamped(checkpoint: Path,

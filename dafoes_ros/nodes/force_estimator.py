@@ -49,9 +49,11 @@ is stale. The dead band is the checkpoint's own, ``feedback.scale`` times its me
 out-of-contact noise (``dafoes evaluate --store-dead-band``), unless
 ``feedback_dead_band_from_checkpoint`` is false or the checkpoint carries none: then
 ``feedback.dead_band_n`` (``/diagnostics``: ``feedback_dead_band_N``). Counters, the
-state-callback time, the encoder time, the age of the newest frame used and the
-frame-to-estimate latency (ms; wall clock for the first two, host clock for the others) and
-the feedback limits go to ``/diagnostics``.
+state-callback time, the encoder time, the age of the newest frame used, the
+frame-to-estimate latency and the spacing of the frames in the window (ms; wall clock for the
+first two, host clock for the others) and the feedback limits go to ``/diagnostics``. A window
+spacing above the camera's period means superseded frames: a recurrent model then sees its
+frames further apart than in training.
 
 Every estimate is clamped to 1.5 times the training label range about its centre and measured
 against the training data (:mod:`dafoes_ros.learning.inference.ood`); ``/diagnostics`` carries
@@ -304,6 +306,8 @@ class ForceEstimator(Node):
         self.timings = Timings()
         self._frame_ns: int | None = None
         self._first_use: list[int] = []
+        #: Stamp of the newest frame in the window (None: the window restarts), for its spacing.
+        self._window_frame_ns: int | None = None
         self._last_error = ''
         self._last_log_ns: dict[str, int] = {}
         self._ood_reported = (0, 0)  # (estimates, outside) at the last report
@@ -474,6 +478,7 @@ class ForceEstimator(Node):
             self._take_frames(now, add=False)
             self.estimator.reset_window()
             self._first_use.clear()
+            self._window_frame_ns = None
         else:
             self._take_frames(now)
         try:
@@ -529,6 +534,9 @@ class ForceEstimator(Node):
             assert done.feature is not None
             if self.estimator.add_frame(done.frame_ns, done.feature):
                 self._first_use.append(done.received_ns)
+                if self._window_frame_ns is not None:  # wider than the camera's: frames superseded
+                    self.timings.add('window_spacing_ms', (done.frame_ns - self._window_frame_ns) * 1e-6)
+                self._window_frame_ns = done.frame_ns
 
     def _frame_too_old(self, now_ns: int) -> bool:
         return self._frame_ns is None or now_ns - self._frame_ns > self.config.frame_timeout_s * 1e9
