@@ -145,9 +145,9 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace,
     node.estimates.clear()
     node.callback_ms = {'state': [], 'image': []}
     node.timings.history = {}
-    start_ns, wall0 = host.now_ns, time.perf_counter()
+    start_ns, wall0, cpu0 = host.now_ns, time.perf_counter(), time.process_time()
     host.run_for(args.seconds)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     host.shutdown()
 
     def due(stamp_ns: int) -> float:
@@ -179,6 +179,8 @@ def run_mode(checkpoint: Path, encoder: str, args: argparse.Namespace,
         'encode_ms_p50': pct(encode, 50),
         'encoder_wait_ms_p50': pct(wait, 50),
         'frames_superseded': node.encoder.superseded,
+        # every thread of this process (the synthetic source's too; not an encoder process's)
+        'cpu_cores': cpu / wall,
     }
 
 
@@ -220,7 +222,8 @@ def main() -> None:
           f'{args.width}x{args.height} rgb8 at {CAMERA_HZ:.0f} Hz, states at {STATE_HZ:.0f} Hz, '
           f'{args.seconds:.1f} s per run (wall clock)')
     header = (f"{'model':6} {'mode':20} {'rate Hz':>8} {'lag p50/p99 ms':>16} {'frame->est p50/p99':>19} "
-              f"{'cb p99':>7} {'exec p99':>8} {'enc p50':>8} {'wait p50':>8} {'supers.':>7}  targets")
+              f"{'cb p99':>7} {'exec p99':>8} {'enc p50':>8} {'wait p50':>8} {'supers.':>7} {'cores':>5}"
+              '  targets')
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         if args.int8:  # the speed-only int8 records stay out of the user's encoder cache
@@ -253,7 +256,7 @@ def main() -> None:
                       f"{r['frame_to_estimate_ms_p50']:9.1f}/{r['frame_to_estimate_ms_p99']:9.1f} "
                       f"{r['state_callback_ms_p99']:7.2f} {r['executor_callback_ms_p99']:8.1f} "
                       f"{r['encode_ms_p50']:8.1f} {r['encoder_wait_ms_p50']:8.1f} "
-                      f"{r['frames_superseded']:7d}  {verdict(r, uses_images)}")
+                      f"{r['frames_superseded']:7d} {r['cpu_cores']:5.2f}  {verdict(r, uses_images)}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + '\n')
 
