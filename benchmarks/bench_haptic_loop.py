@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from dafoes_ros.cli.sim import clip_metrics
-from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig, dead_band_from_noise
+from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig, rendered_dead_band
 from dafoes_ros.devices.touch_x.hand import HandConfig
 from dafoes_ros.learning.evaluation.contact import NOISE_KEY
 from dafoes_ros.learning.models import load_checkpoint
@@ -67,10 +67,8 @@ def _spring(scene: SceneConfig, index: int, work: Path) -> Path:
 
 def _dead_band(checkpoint: str, scale: float) -> float:
     """The dead band (N, at the device) ``force_estimator`` renders ``checkpoint`` with."""
-    if checkpoint == 'spring':
-        return HapticFeedbackConfig.dead_band_n
-    noise = (load_checkpoint(Path(checkpoint)).get(NOISE_KEY) or {}).get('abs_force_N')
-    return HapticFeedbackConfig.dead_band_n if noise is None else dead_band_from_noise(noise, scale)
+    stored = {} if checkpoint == 'spring' else load_checkpoint(Path(checkpoint)).get(NOISE_KEY) or {}
+    return rendered_dead_band(HapticFeedbackConfig(scale=scale), stored.get('abs_force_N'))
 
 
 def _ceiling(curves: list[Curve], hand: HandConfig, scale: float, band: float) -> float:
@@ -93,8 +91,7 @@ def _row(grip: str, delay: float, runs: list[tuple[LoopMetrics, LoopMetrics, int
     reduction = 100 * (1 - with_fb.sum() / base.sum())
     return (f'| {grip} | {delay:.0f} | {stable}/{contacts} | {fast} | {base.mean():.2f} | '
             f'{with_fb.mean():.2f} | {reduction:.0f} % | {"-" if ceiling is None else f"{ceiling:.0f} %"} | '
-            f'{outside_n:.3f} | '
-            f'{1e3 * longest:.0f} | {early} | '
+            f'{outside_n:.3f} | {1e3 * longest:.0f} | {early} | '
             f'{sum(r[2] for r in runs)} | {sum(r[3] for r in runs):.0f} |')  # fmt: skip
 
 

@@ -114,6 +114,12 @@ class HapticFeedbackConfig:
             )
 
 
+def rendered_dead_band(config: HapticFeedbackConfig, noise_n: float | None) -> float:
+    """The dead band (N) to render with: the one that hides the estimator's measured
+    out-of-contact noise ``noise_n`` at ``config.scale``, else ``config.dead_band_n``."""
+    return config.dead_band_n if noise_n is None else dead_band_from_noise(noise_n, config.scale)
+
+
 @dataclass(frozen=True)
 class FeedbackCommand:
     """What to render: the force in the haptic device frame (N) and what limited it."""

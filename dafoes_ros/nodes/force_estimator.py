@@ -76,7 +76,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from dafoes_ros.core.haptic_feedback import HapticFeedback, HapticFeedbackConfig, dead_band_from_noise
+from dafoes_ros.core.haptic_feedback import HapticFeedback, HapticFeedbackConfig, rendered_dead_band
 from dafoes_ros.core.kinematics import as_se3
 from dafoes_ros.core.kinematics.static_tree import StaticTree, add_transforms, static_transform
 from dafoes_ros.devices.common import Level, diagnostic_array, diagnostic_status
@@ -306,16 +306,13 @@ class ForceEstimator(Node):
         self.timings = Timings()
         self._frame_ns: int | None = None
         self._first_use: list[int] = []
-        #: Stamp of the newest frame in the window (None: the window restarts), for its spacing.
-        self._window_frame_ns: int | None = None
         self._last_error = ''
         self._last_log_ns: dict[str, int] = {}
         self._ood_reported = (0, 0)  # (estimates, outside) at the last report
         names = cfg.topics
         self._force_pub = ctx.create_publisher(WRENCH_TYPE, names.force)
-        noise = self.estimator.out_of_contact_noise_n
-        if cfg.feedback_dead_band_from_checkpoint and noise is not None:
-            band = dead_band_from_noise(noise, cfg.feedback.scale)
+        if cfg.feedback_dead_band_from_checkpoint:
+            band = rendered_dead_band(cfg.feedback, self.estimator.out_of_contact_noise_n)
             cfg = self.config = replace(cfg, feedback=replace(cfg.feedback, dead_band_n=band))
         self.feedback = HapticFeedback(cfg.feedback)
         self._feedback_pub: Publisher | None = None
@@ -478,7 +475,6 @@ class ForceEstimator(Node):
             self._take_frames(now, add=False)
             self.estimator.reset_window()
             self._first_use.clear()
-            self._window_frame_ns = None
         else:
             self._take_frames(now)
         try:
@@ -532,11 +528,11 @@ class ForceEstimator(Node):
             self.timings.add('encode_ms', done.encode_ms)
             self.timings.add('encoder_wait_ms', done.wait_ms)
             assert done.feature is not None
+            previous = self.estimator.newest_frame_ns  # None: the window restarts
             if self.estimator.add_frame(done.frame_ns, done.feature):
                 self._first_use.append(done.received_ns)
-                if self._window_frame_ns is not None:  # wider than the camera's: frames superseded
-                    self.timings.add('window_spacing_ms', (done.frame_ns - self._window_frame_ns) * 1e-6)
-                self._window_frame_ns = done.frame_ns
+                if previous is not None:  # wider than the camera's period: frames superseded
+                    self.timings.add('window_spacing_ms', (done.frame_ns - previous) * 1e-6)
 
     def _frame_too_old(self, now_ns: int) -> bool:
         return self._frame_ns is None or now_ns - self._frame_ns > self.config.frame_timeout_s * 1e9
