@@ -10,8 +10,8 @@ and delay, over the clips:
 
 - stable contacts: contacts with at most ``MAX_FAST_REVERSALS`` fast reversals of the rendered
   force (:mod:`dafoes_ros.sim.haptic_loop`), all contacts counted;
-- the peak true contact force without and with feedback (mean of clips) and the reduction
-  (target: at least 30 %);
+- the peak true contact force without and with feedback (mean of clips) and the reduction of
+  their sum (target: at least 30 %), with its 95 % bootstrap interval over the clips;
 - out of contact: the largest rendered force, and the longest run above 0.1 N (target: 50 ms);
 - contacts felt before their onset, estimates zeroed as outside the training data;
 - the ceiling: the reduction a faithful estimate could give at the loop's static equilibrium,
@@ -38,7 +38,7 @@ import numpy as np
 from dafoes_ros.cli.sim import clip_metrics
 from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig, rendered_dead_band
 from dafoes_ros.devices.touch_x.hand import HandConfig
-from dafoes_ros.learning.evaluation.contact import NOISE_KEY
+from dafoes_ros.learning.evaluation.contact import NOISE_KEY, clip_draws, interval95
 from dafoes_ros.learning.models import load_checkpoint
 from dafoes_ros.sim.delays import LoopDelays
 from dafoes_ros.sim.feedback_ceiling import equilibrium_peak, loading_curve
@@ -89,8 +89,12 @@ def _row(grip: str, delay: float, runs: list[tuple[LoopMetrics, LoopMetrics, int
     early = sum(m.felt_before_onset for _, m, _, _ in runs)
     fast = max(m.max_fast_reversals for _, m, _, _ in runs)
     reduction = 100 * (1 - with_fb.sum() / base.sum())
+    draws = clip_draws(len(runs))
+    interval = interval95(100 * (1 - with_fb[draws].sum(axis=1) / base[draws].sum(axis=1)), len(runs))
+    spread = '' if interval is None else f' [{interval[0]:.0f}, {interval[1]:.0f}]'
+    bound = '-' if ceiling is None else f'{ceiling:.0f} %'
     return (f'| {grip} | {delay:.0f} | {stable}/{contacts} | {fast} | {base.mean():.2f} | '
-            f'{with_fb.mean():.2f} | {reduction:.0f} % | {"-" if ceiling is None else f"{ceiling:.0f} %"} | '
+            f'{with_fb.mean():.2f} | {reduction:.0f} %{spread} | {bound} | '
             f'{outside_n:.3f} | {1e3 * longest:.0f} | {early} | '
             f'{sum(r[2] for r in runs)} | {sum(r[3] for r in runs):.0f} |')  # fmt: skip
 
@@ -132,7 +136,7 @@ def main() -> None:
             band = _dead_band(checkpoint, scale)
             print(f'dead band {band:.3f} N at the device\n')
             print('| grip | delay ms | stable contacts | max fast rev | peak without N | peak with N | '
-                  'reduction | ceiling | out-of-contact max N | longest > 0.1 N ms | felt early | '
+                  'reduction [95 %] | ceiling | out-of-contact max N | longest > 0.1 N ms | felt early | '
                   'zeroed outside | wall s |')
             print('|---|---|---|---|---|---|---|---|---|---|---|---|---|')  # fmt: skip
             for grip, hand in GRIPS.items():

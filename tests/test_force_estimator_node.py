@@ -6,7 +6,7 @@ import dataclasses
 import logging
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -78,8 +78,20 @@ class Relay(Node):
         return [(t, m) for k, t, m in self.log if k == kind]
 
 
+_HOSTS: list[InProcessHost] = []
+
+
+@pytest.fixture(autouse=True)
+def _hosts_shut_down() -> Iterator[None]:
+    """Every host :func:`rig` made is shut down after its test: no encoder thread outlives it."""
+    yield
+    while _HOSTS:
+        _HOSTS.pop().shutdown()
+
+
 def rig(checkpoint: Path, **params: Any) -> tuple[InProcessHost, ForceEstimator, Relay]:
     host = InProcessHost()
+    _HOSTS.append(host)
     host.add_node(SyntheticSourceNode, parameters=SOURCE)
     relay = host.add_node(Relay)
     node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint), 'encoder': 'inline',
@@ -304,9 +316,9 @@ def test_the_dead_band_comes_from_the_checkpoints_measured_noise(checkpoint: Pat
 
 
 def test_config_file_holds_the_defaults_and_loads(checkpoint: Path) -> None:
-    host = InProcessHost(param_files=[ROOT / 'config' / 'force_estimator.yaml'])
-    node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint)})
-    assert node.config == ForceEstimatorConfig(checkpoint=str(checkpoint))
+    with InProcessHost(param_files=[ROOT / 'config' / 'force_estimator.yaml']) as host:
+        node = host.add_node(ForceEstimator, parameters={'checkpoint': str(checkpoint)})
+        assert node.config == ForceEstimatorConfig(checkpoint=str(checkpoint))
 
 
 def test_missing_or_incompatible_checkpoint_is_a_clear_error(tmp_path: Path) -> None:

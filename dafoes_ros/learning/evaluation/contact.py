@@ -141,6 +141,18 @@ def _scalars(tree: Any, prefix: str = '') -> dict[str, Any]:
     return {prefix[:-1]: tree}
 
 
+def clip_draws(n: int, *, resamples: int = RESAMPLES, seed: int = SEED) -> np.ndarray:
+    """``[resamples, n]`` indices of ``n`` clips drawn with replacement: the bootstrap's resamples."""
+    return np.random.default_rng(seed).integers(0, n, size=(resamples, n))
+
+
+def interval95(samples: np.ndarray, clips: int) -> list[float] | None:
+    """The 95 % percentile interval of a statistic's resampled values (its finite ones), or None
+    with fewer than two clips or no finite value."""
+    finite = samples[np.isfinite(samples)]
+    return [float(v) for v in np.percentile(finite, [2.5, 97.5])] if clips >= 2 and len(finite) else None
+
+
 def bootstrap(per_clip: np.ndarray, *, resamples: int = RESAMPLES, seed: int = SEED) -> dict[str, Any]:
     """95 % percentile intervals of :func:`figures` over clips resampled with replacement.
 
@@ -148,13 +160,10 @@ def bootstrap(per_clip: np.ndarray, *, resamples: int = RESAMPLES, seed: int = S
     :func:`figures` with ``[low, high]`` leaves, or None leaves with fewer than two clips.
     """
     n = len(per_clip)
-    draws = np.random.default_rng(seed).integers(0, n, size=(resamples, n))
-    values = _scalars(figures(per_clip[draws].sum(axis=1)))
+    values = _scalars(figures(per_clip[clip_draws(n, resamples=resamples, seed=seed)].sum(axis=1)))
     out: dict[str, Any] = {}
     for key, samples in values.items():
-        finite = samples[np.isfinite(samples)]
-        interval = ([float(v) for v in np.percentile(finite, [2.5, 97.5])]
-                    if n >= 2 and len(finite) else None)
+        interval = interval95(samples, n)
         node = out
         *parents, leaf = key.split('.')
         for p in parents:

@@ -32,6 +32,7 @@ import torch
 from torch import nn
 
 from dafoes_ros.errors import ModelError
+from dafoes_ros.learning.inference.openvino_import import import_openvino
 
 #: The ONNX opset of the export (onnxruntime 1.31 and OpenVINO 2026 run it).
 OPSET = 17
@@ -221,7 +222,7 @@ def onnxruntime_runner(onnx_file: Path, threads: int = 0) -> Runner:
 
 def openvino_runner(onnx_file: Path, threads: int = 0, precision: str = 'float32') -> Runner:
     """An OpenVINO CPU compiled model of ``onnx_file`` (ONNX or IR) in ``precision`` (float32 or bfloat16)."""
-    import openvino as ov
+    ov = import_openvino()
 
     config: dict[str, object] = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bfloat16' else 'f32',
                                  'PERFORMANCE_HINT': 'LATENCY'}

@@ -12,8 +12,9 @@ a later ``torch.multiprocessing`` run in the same process lost its process). The
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+
+from dafoes_ros.learning.inference.openvino_import import import_openvino
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -24,11 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('out')
     parser.add_argument('--transformer', action='store_true', help="NNCF's transformer scheme (a ViT)")
     args = parser.parse_args(argv)
-    # NNCF's telemetry (through openvino-telemetry) sends usage events unless opted out: no network here
-    os.environ['OPENVINO_TELEMETRY_OPTOUT'] = '1'
+    ov = import_openvino()  # first: NNCF's telemetry goes through openvino-telemetry too
     import nncf
     import numpy as np
-    import openvino as ov
 
     batch = np.load(args.frames)
     model = ov.Core().read_model(args.onnx)
