@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+import faulthandler
+import signal
+
 import pytest
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """A test process ended by SIGTERM writes every thread's stack first (faulthandler already does
+    so for crashes): a test worker that dies says where it was."""
+    faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
 
 
 @pytest.fixture(autouse=True, scope='session')
