@@ -91,7 +91,7 @@ def _row(grip: str, delay: float, runs: list[tuple[LoopMetrics, LoopMetrics, int
     reduction = 100 * (1 - with_fb.sum() / base.sum())
     draws = clip_draws(len(runs))
     interval = interval95(100 * (1 - with_fb[draws].sum(axis=1) / base[draws].sum(axis=1)), len(runs))
-    spread = '' if interval is None else f' [{interval[0]:.0f}, {interval[1]:.0f}]'
+    spread = '' if interval is None else f' [{round(interval[0])}, {round(interval[1])}]'
     bound = '-' if ceiling is None else f'{ceiling:.0f} %'
     return (f'| {grip} | {delay:.0f} | {stable}/{contacts} | {fast} | {base.mean():.2f} | '
             f'{with_fb.mean():.2f} | {reduction:.0f} %{spread} | {bound} | '
