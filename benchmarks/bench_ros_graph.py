@@ -358,7 +358,7 @@ def estimator_figures(reports: list[dict[str, str]]) -> dict[str, Any]:
         if values:
             out[key] = ', '.join(sorted(values))
     counted = [r for r in reports if 'estimates' in r]
-    for key in ('estimates', 'states_dropped'):  # counters since the start: their growth in the window
+    for key in ('estimates', 'states_dropped', 'window_stretched'):  # counters since the start: their growth
         if len(counted) > 1:
             out[key] = int(counted[-1].get(key, 0)) - int(counted[0].get(key, 0))
     return out
@@ -417,6 +417,7 @@ def report(result: dict[str, Any], reference: dict[str, float]) -> None:
         f'{est.get("encoder_threads", "?")} threads), '
         f'over {est["reports"]} of its 1 s reports (median of the means, the worst p99 and max, ms): '
         f'{timings or "no timings"}; estimates {est.get("estimates", "?")}, '
+        f'of them with a stretched window {est.get("window_stretched", "?")}, '
         f'states dropped {est.get("states_dropped", "?")} (between the first and the last report)'
     )
     base = reference['tracking_median_mm']

@@ -23,6 +23,8 @@ force_estimator:
     image_width: 0                       # expected camera frame size; 0 = any
     image_height: 0
     frame_timeout_s: 0.2                 # last frame older than this: no estimate, window restarts
+    max_window_spacing_ms: 50.0          # window's frames further apart on average (superseded): no feedback
+                                         # from that estimate (a recurrent model learnt 33 ms); 0 = no limit
     base_frame: elfin_base_link          # camera pose looked up from here (tool-tip zoom)
     calibration_timeout_s: 5.0           # a tool-tip-zoom checkpoint stops without calibration by then
     feedback_enabled: false              # publish the force to render on the Touch X

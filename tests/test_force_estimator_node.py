@@ -15,6 +15,7 @@ import pytest
 
 from dafoes_ros.core.haptic_feedback import HapticFeedback, HapticFeedbackConfig
 from dafoes_ros.core.kinematics import as_se3
+from dafoes_ros.devices.common import Level
 from dafoes_ros.errors import ModelError, ParameterError
 from dafoes_ros.formats import topics
 from dafoes_ros.formats.scene import rig_state_vector
@@ -350,6 +351,37 @@ def test_a_modelled_encoder_latency_delays_the_frames_not_the_estimates(checkpoi
     assert node.encoder.superseded == 0  # faster than the 33 ms camera period: no frame waits
     spacing = node.timings.samples['window_spacing_ms']
     assert spacing and max(spacing) == pytest.approx(1000 / 30, abs=0.5)  # every frame, 30 Hz apart
+
+
+def test_a_window_stretched_by_superseded_frames_renders_no_feedback_and_warns(checkpoint: Path) -> None:
+    # a 60 ms encoder against the 33 ms camera: every other frame is superseded, the window's
+    # frames are 33 or 67 ms apart, where the model learnt 33 ms
+    host, node, relay = rig(checkpoint, **FEEDBACK, encoder_latency_ms=60.0, diagnostics_period_s=0.25)
+    arrays: list[Any] = []
+    relay.ctx.create_subscription('diagnostic_msgs/msg/DiagnosticArray', topics.DIAGNOSTICS, arrays.append)
+    host.run_for(1.5)
+    assert node.encoder.superseded > 0 and node.estimator.window_spacing_ms > 50.0
+    estimates = node.counts['estimates']
+    assert estimates > 100 and node.counts['window_stretched'] == estimates
+    rendered = np.array([force(m) for _, m in relay.entries('feedback')])
+    assert len(rendered) >= estimates and not rendered.any()
+    assert node.feedback.counts['outside'] == estimates
+    status = next(s for s in arrays[-1].status if s.name == 'force_estimator')
+    assert status.level == Level.WARN and 'further apart than 50 ms' in status.message
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['window_stretched'] == values['estimates'] != '0'
+    # without the limit the same estimates are rendered
+    host, node, relay = rig(checkpoint, **FEEDBACK, encoder_latency_ms=60.0, max_window_spacing_ms=0.0)
+    host.run_for(1.5)
+    assert node.counts['window_stretched'] == 0 and node.counts['estimates'] > 100
+    assert np.array([force(m) for _, m in relay.entries('feedback')]).any()
+    # every frame encoded (25 ms): 33 ms apart, within the limit
+    host, node, relay = rig(checkpoint, **FEEDBACK, encoder_latency_ms=25.0)
+    host.run_for(1.5)
+    assert node.estimator.window_spacing_ms == pytest.approx(1000 / 30, abs=0.5)
+    assert node.counts['window_stretched'] == 0
+    with pytest.raises(ParameterError, match='max_window_spacing_ms must be >= 0'):
+        rig(checkpoint, max_window_spacing_ms=-1.0)
 
 
 def test_thread_encoder_keeps_every_state_estimated_while_frames_take_longer(

@@ -67,6 +67,22 @@ def test_live_estimator_matches_the_pipeline_by_hand(tmp_path: Path) -> None:
     assert outputs > 20
 
 
+def test_the_window_spacing_is_that_of_the_frames_in_the_window(tmp_path: Path) -> None:
+    live = LiveForceEstimator.from_file(write_checkpoint(tmp_path))
+    stamps = []
+    for stamp, s26, frame in rig_stream(8):
+        live.step(stamp, s26, frame)
+        stamps += [stamp] if frame is not None else []
+        expected = None if len(stamps) < 2 else (stamps[-1] - stamps[-5:][0]) * 1e-6 / (len(stamps[-5:]) - 1)
+        assert live.window_spacing_ms == (None if expected is None else pytest.approx(expected))
+    assert live.window_spacing_ms == pytest.approx(1000 / 30, abs=2)  # the stream's 30 Hz frames
+    live.reset_window()
+    assert live.window_spacing_ms is None
+    fc = LiveForceEstimator.from_file(write_checkpoint(tmp_path, 'fc'))
+    fc.step(1, np.zeros(26), None)
+    assert fc.window_spacing_ms is None
+
+
 def test_fc_needs_no_frames(tmp_path: Path) -> None:
     live = LiveForceEstimator.from_file(write_checkpoint(tmp_path, 'fc'))
     assert not live.uses_images

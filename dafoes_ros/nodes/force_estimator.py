@@ -53,7 +53,10 @@ state-callback time, the encoder time, the age of the newest frame used, the
 frame-to-estimate latency and the spacing of the frames in the window (ms; wall clock for the
 first two, host clock for the others) and the feedback limits go to ``/diagnostics``. A window
 spacing above the camera's period means superseded frames: a recurrent model then sees its
-frames further apart than in training.
+frames further apart than in training. An estimate whose window's frames are on average more
+than ``max_window_spacing_ms`` apart counts as ``window_stretched``: the feedback renders zero
+for it (as for an input outside the training data), and the status is WARN while more than
+10 % of the estimates since the last report were.
 
 Every estimate is clamped to 1.5 times the training label range about its centre and measured
 against the training data (:mod:`dafoes_ros.learning.inference.ood`); ``/diagnostics`` carries
@@ -164,6 +167,10 @@ class ForceEstimatorConfig:
     image_width: int = 0
     image_height: int = 0
     frame_timeout_s: float = 0.2
+    #: An estimate whose window's frames are on average further apart than this (ms) is
+    #: ``window_stretched``: outside what a recurrent model learnt from the 30 Hz camera, so the
+    #: feedback renders zero for it. 0: no limit.
+    max_window_spacing_ms: float = 50.0
     #: The robot base frame the camera pose is looked up in (tool-tip zoom).
     base_frame: str = 'elfin_base_link'
     calibration_timeout_s: float = 5.0
@@ -280,6 +287,9 @@ class ForceEstimator(Node):
                                  f'got {cfg.backend!r}')
         if cfg.encoder_latency_ms < 0:
             raise ParameterError(f'node {ctx.name!r}: parameter encoder_latency_ms must be >= 0')
+        if not cfg.max_window_spacing_ms >= 0:
+            raise ParameterError(f'node {ctx.name!r}: parameter max_window_spacing_ms must be >= 0 '
+                                 f'(0: no limit), got {cfg.max_window_spacing_ms}')
         if cfg.encoder_restarts < 0:
             raise ParameterError(f'node {ctx.name!r}: parameter encoder_restarts must be >= 0')
         self.device = select_device(ctx.name, cfg.device)
@@ -308,7 +318,7 @@ class ForceEstimator(Node):
         self._first_use: list[int] = []
         self._last_error = ''
         self._last_log_ns: dict[str, int] = {}
-        self._ood_reported = (0, 0)  # (estimates, outside) at the last report
+        self._reported: dict[str, tuple[int, int]] = {}  # (samples, hits) at the last report, by kind
         names = cfg.topics
         self._force_pub = ctx.create_publisher(WRENCH_TYPE, names.force)
         if cfg.feedback_dead_band_from_checkpoint:
@@ -494,9 +504,11 @@ class ForceEstimator(Node):
         stamp = ns_to_stamp(stamp_ns)
         self._publish(self._force_pub, stamp, self.config.frame_id, force)
         self.counts['estimates'] += 1
+        stretched = self._window_stretched()
+        self.counts['window_stretched'] += stretched
         if self._feedback_pub is not None:
             tip = as_se3(state[:7], 'robot_pose').rotation
-            command = self.feedback.update(now, stamp_ns, force, tip, outside=self._outside())
+            command = self.feedback.update(now, stamp_ns, force, tip, outside=stretched or self._outside())
             self._publish(self._feedback_pub, stamp, self.config.feedback_frame_id, command.force)
         self.timings.add('state_callback_ms', (time.perf_counter() - start) * 1e3)
         newest = self.estimator.newest_frame_ns
@@ -511,6 +523,11 @@ class ForceEstimator(Node):
         distance = self.estimator.frame_distance
         return bool(is_outside(np.asarray(self.estimator.state_fraction),
                                None if distance is None else np.asarray(distance)))
+
+    def _window_stretched(self) -> bool:
+        """Whether the window's frames are further apart than ``max_window_spacing_ms``."""
+        spacing, limit = self.estimator.window_spacing_ms, self.config.max_window_spacing_ms
+        return limit > 0 and spacing is not None and spacing > limit
 
     def _take_frames(self, now_ns: int, *, add: bool = True) -> None:
         """Add the frames encoded since the last state to the window (``add`` False: drop them);
@@ -583,6 +600,7 @@ class ForceEstimator(Node):
         if self.estimator.frame_distance is not None:
             values['ood_image_distance'] = f'{self.estimator.frame_distance:.3f}'
         values['ood_outside'] = tally.outside
+        values['window_stretched'] = c['window_stretched']
         values['encoder'] = self.config.encoder
         values['encoder_threads'] = self.encoder_threads
         if isinstance(self.encoder, ProcessEncoder):
@@ -597,18 +615,19 @@ class ForceEstimator(Node):
             values['last_error'] = self._last_error
         return values
 
-    def _far_outside(self) -> bool:
-        """Whether more than FAR_SHARE of the estimates since the last report were outside."""
-        tally = self.estimator.ood_tally
-        samples, outside = tally.samples - self._ood_reported[0], tally.outside - self._ood_reported[1]
-        self._ood_reported = (tally.samples, tally.outside)
-        return samples > 0 and outside > FAR_SHARE * samples
+    def _far_since_report(self, kind: str, samples: int, hits: int) -> bool:
+        """Whether more than FAR_SHARE of the ``samples`` since the last report were ``hits``."""
+        last_samples, last_hits = self._reported.get(kind, (0, 0))
+        self._reported[kind] = (samples, hits)
+        return samples > last_samples and hits - last_hits > FAR_SHARE * (samples - last_samples)
 
     def publish_diagnostics(self) -> None:
         """Publish the counters on ``/diagnostics``: WARN while no estimate, ERROR after bad input
         or while the frame encoder process is not running."""
         values = self.diagnostics_values()
-        far = self._far_outside()
+        tally, c = self.estimator.ood_tally, self.counts
+        far = self._far_since_report('outside', tally.samples, tally.outside)
+        stretched = self._far_since_report('window_stretched', c['estimates'], c['window_stretched'])
         if self._last_error:
             level, text = Level.ERROR, self._last_error
         elif self.estimator.uses_images and not self.encoder.available:
@@ -617,6 +636,9 @@ class ForceEstimator(Node):
             level, text = Level.WARN, 'no estimate yet'
         elif far:
             level, text = Level.WARN, 'estimating outside the training data'
+        elif stretched:
+            level, text = Level.WARN, (f'frames further apart than {self.config.max_window_spacing_ms:g} ms '
+                                       'in the window (superseded): no feedback from those estimates')
         else:
             level, text = Level.OK, 'estimating'
         self._last_error = ''

@@ -81,6 +81,8 @@ class LiveForceEstimator:
         self._history: deque[tuple[int, torch.Tensor, np.ndarray]] = deque(maxlen=HISTORY)
         self._pending: deque[tuple[int, torch.Tensor]] = deque()
         self._newest_frame_ns: int | None = None
+        #: Stamps of the frames in the model's window, oldest first.
+        self._window_ns: deque[int] = deque(maxlen=self.model.config.window)
         self.counts = {'frames_out_of_order': 0, 'frames_too_late': 0}
         self.ood = OodReference.from_checkpoint(checkpoint)
         #: Why there is no image measure (None where there is, or for a state-only model).
@@ -113,6 +115,14 @@ class LiveForceEstimator:
         """Stamp of the newest frame in the window (None when empty)."""
         return self._newest_frame_ns
 
+    @property
+    def window_spacing_ms(self) -> float | None:
+        """Mean spacing of the frames in the window (ms; None with fewer than two): the camera's
+        period when every frame is encoded, wider when frames were superseded."""
+        if len(self._window_ns) < 2:
+            return None
+        return (self._window_ns[-1] - self._window_ns[0]) * 1e-6 / (len(self._window_ns) - 1)
+
     def set_camera(self, k: np.ndarray, t_base_camera: np.ndarray) -> None:
         """The calibration of the camera: 3x3 intrinsics, 4x4 pose in the robot base frame."""
         self.camera_k = np.asarray(k, dtype=np.float64).reshape(3, 3)
@@ -128,6 +138,7 @@ class LiveForceEstimator:
         """Forget the frames only (the camera was lost); the states go on."""
         self.core.reset()
         self._pending.clear()
+        self._window_ns.clear()
         self._newest_frame_ns = None
         self.frame_distance = None
 
@@ -181,7 +192,7 @@ class LiveForceEstimator:
         self.frame_distance = None if distance is None else float(distance)
         paired = next((h for h in self._history if h[0] >= frame_ns), None)
         if paired is not None:
-            self.core.push(feature, paired[1])
+            self._push(frame_ns, feature, paired[1])
         else:
             self._pending.append((frame_ns, feature))
             while len(self._pending) > PENDING:
@@ -212,7 +223,11 @@ class LiveForceEstimator:
         tensor = self.core.state_tensor(torch.from_numpy(normalized.astype(np.float32)))
         self._history.append((int(stamp_ns), tensor, generalized[POSITION].copy()))
         while self._pending and self._pending[0][0] <= stamp_ns:
-            self.core.push(self._pending.popleft()[1], tensor)
+            self._push(*self._pending.popleft(), tensor)
+
+    def _push(self, frame_ns: int, feature: torch.Tensor, state: torch.Tensor) -> None:
+        self.core.push(feature, state)
+        self._window_ns.append(frame_ns)
 
     def estimate(self) -> np.ndarray | None:
         """The force (N, clamped) at the newest state; None before any state or until the window fills.
