@@ -5,12 +5,14 @@ A feedback session (:class:`~dafoes_ros.sim.rig.FeedbackOptions`) applies:
 
 * **encoder**: ``force_estimator`` with ``encoder: inline`` releases a frame's feature
   ``encoder_latency_ms`` after the frame arrived (the node's own parameter). Measured per frame
-  by ``benchmarks/bench_models.py`` (CNN 48-49 ms, ViT and R-ViT 104-108 ms on 2 AVX512-BF16
-  cores); the default 0 leaves it out, as it only delays what image models see.
+  by ``benchmarks/bench_models.py --encoders-only`` (the paper-size encoders on 2 AVX512 cores:
+  7-25 ms on OpenVINO int8, 20-40 ms in torch bfloat16, ``docs/live_estimator.md``); the default
+  0 leaves it out, as it only delays what image models see.
 * **DDS**: each hop of the loop over DDS, ``/rig/state`` -> ``force_estimator`` and
   ``/haptic/force_feedback`` -> ``touch_x_bridge``, is delayed by ``dds_ms`` (a :class:`DelayLine`
-  on each). Assumed 1 ms: Fast DDS on one host; ``benchmarks/bench_ros_graph.py`` measures
-  inter-arrival times, not this latency.
+  on each). Default 1 ms: above the p99 that ``benchmarks/bench_dds_latency.py`` measured for
+  both hops between two processes on the idle 2-core VM (p50 0.22-0.28 ms, p99 0.57-0.63 ms);
+  with a CPU hog per core the p99 was 4.1-4.3 ms (p50 0.13-0.17 ms).
 * **Touch X link**: the bridge -> haptic PC TCP hop adds ``link_ms`` to the feedback hop.
   Default 0.05 ms: ``benchmarks/bench_haptic_links.py`` measured one STATE over loopback TCP at
   24 us median, 51 us p99 (2-core VM); a LAN adds its own.
