@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from dafoes_ros.cli.main import main
+from dafoes_ros.cli.sim import summary_lines
 from dafoes_ros.core.haptic_feedback import HapticFeedbackConfig
 from dafoes_ros.devices.touch_x.hand import HandConfig, OperatorHand
 from dafoes_ros.errors import ParameterError
@@ -266,3 +267,17 @@ def test_dafoes_sim_feedback_prints_and_writes_the_figures(
     assert entry['delays_ms'] == {**dataclasses.asdict(LoopDelays()), 'encoder_ms': 30.0, 'dds_ms': 2.0}
     assert entry['estimator']['parameters']['encoder_latency_ms'] == 30.0
     assert main(['sim', '--out', str(work / 'none'), '--feedback']) != 0  # no checkpoint
+
+
+def test_the_summary_says_why_the_feedback_was_zero() -> None:
+    entry = {'peak_contact_n': {'with_feedback': 1.2, 'without_feedback': 1.2},
+             'latency_s': {'mean': None, 'max': None, 'felt_before_onset': 0}, 'contacts': [],
+             'stability': {'max_fast_reversals': 0, 'max_reversals': 0, 'stable': True,
+                           'hf_fraction_max': 0.0},
+             'estimator': {'counts': {'estimates': 900}, 'feedback_counts': {'rendered': 900}}}
+    assert 'feedback zero' not in summary_lines(entry)
+    entry['estimator'] = {'counts': {'estimates': 900, 'window_stretched': 850},
+                          'feedback_counts': {'outside': 870, 'rendered': 30}}
+    text = summary_lines(entry)
+    assert 'feedback zero for 870 of 900 estimates: outside what the model learnt' in text
+    assert '(850 estimates with a stretched frame window: frames superseded' in text

@@ -329,7 +329,21 @@ def summary_lines(entry: dict[str, Any]) -> str:
         f' {len(entry["contacts"])} contacts, at most {stab["max_fast_reversals"]} fast'
         f' ({stab["max_reversals"]} in all) rendered-force reversals per contact:'
         f' {"stable" if stab["stable"] else "OSCILLATING"}; HF fraction {stab["hf_fraction_max"]:.3f}\n'
-    )
+    ) + _zeroed_line(entry['estimator'])
+
+
+def _zeroed_line(estimator: dict[str, Any]) -> str:
+    """A line on the estimates the feedback rendered as zero for lying outside what the model
+    learnt ('' when none did)."""
+    counts, zeroed = estimator['counts'], estimator['feedback_counts'].get('outside', 0)
+    if not zeroed:
+        return ''
+    estimates = counts.get('estimates', 0)
+    line = f'  feedback zero for {zeroed} of {estimates} estimates: outside what the model learnt'
+    if stretched := counts.get('window_stretched', 0):
+        line += (f' ({stretched} estimates with a stretched frame window: frames superseded, the encoder '
+                 'slower than the camera)')
+    return line + '\n'
 
 
 def run(args: argparse.Namespace) -> int:
